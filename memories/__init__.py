@@ -1,0 +1,1 @@
+"""robomemory memories."""

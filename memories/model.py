@@ -1,0 +1,105 @@
+"""Core episodic-memory data: plain dataclasses and numpy arrays.
+
+Pydantic models live only at the edge (`memories.schema`); everything past validation passes
+these, so parsers and stores never depend on the HTTP layer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+FORMAT = "robomemory/1"
+
+#: v1 top-level keys holding lists of narrative items (stored as documents).
+ITEM_KINDS: tuple[str, ...] = (
+    "objects",
+    "events",
+    "actions",
+    "motions",
+    "reasoning",
+    "contacts",
+    "annotations",
+)
+
+#: kinds produced by `parsers.derive`, stored beside the asserted items.
+DERIVED_KINDS: tuple[str, ...] = (
+    "situations",
+    "derived_motions",
+    "activities",
+    "relations",
+    "esec",
+)
+
+
+@dataclass
+class PoseSegment:
+    """One v1 `poses` entry: a frame's transforms relative to `parent` over a time span."""
+
+    frame: str
+    parent: str
+    t: np.ndarray  # (n,) float64, strictly increasing
+    position: np.ndarray  # (n, 3) float64
+    orientation: np.ndarray  # (n, 4) float64, unit quaternions x, y, z, w
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+@dataclass
+class GeometryTrack:
+    """One v1 `geometry` entry: an object's bounding box or centroid over time."""
+
+    object: str
+    t: np.ndarray  # (n,)
+    aabb_min: np.ndarray | None = None  # (n, 3)
+    aabb_max: np.ndarray | None = None  # (n, 3)
+    centroid: np.ndarray | None = None  # (n, 3)
+    extra: dict[str, Any] = field(default_factory=dict)  # e.g. {"frame": "camera"}
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def centroids(self) -> np.ndarray:
+        """Centroid per sample, from the box when no centroid was given."""
+        if self.centroid is not None:
+            return self.centroid
+        assert self.aabb_min is not None and self.aabb_max is not None
+        return (self.aabb_min + self.aabb_max) / 2.0
+
+
+@dataclass
+class Memory:
+    """A validated episodic memory: narrative document plus numeric tracks."""
+
+    doc: dict[str, Any]
+    poses: list[PoseSegment] = field(default_factory=list)
+    geometry: list[GeometryTrack] = field(default_factory=list)
+
+    @property
+    def id(self) -> str:
+        return self.doc["memory"]["id"]
+
+    @property
+    def header(self) -> dict[str, Any]:
+        return self.doc["memory"]
+
+    def items(self, kind: str) -> list[dict[str, Any]]:
+        return self.doc.get(kind) or []
+
+    def objects_by_id(self) -> dict[str, dict[str, Any]]:
+        return {o["id"]: o for o in self.items("objects")}
+
+
+def item_interval(kind: str, item: dict[str, Any]) -> tuple[float | None, float | None]:
+    """The (start, end) a store indexes an item by; events and failures are instants."""
+    if "time" in item and "start" not in item:
+        return item["time"], item["time"]
+    if kind == "contacts":
+        ivs = item.get("intervals") or []
+        if not ivs:
+            return None, None
+        return min(iv[0] for iv in ivs), max(iv[1] for iv in ivs)
+    return item.get("start"), item.get("end")

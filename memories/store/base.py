@@ -1,0 +1,193 @@
+"""The one narrow storage interface every backend implements (cf. rdflib's `Store`).
+
+A backend implements the primitives marked abstract; everything else has a default built on
+them. Writes of a memory are atomic: after a crash a reader sees either the previous state or
+the complete new one, never a mixture (each backend says how in its module docstring).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any
+
+from memories import series
+from memories.model import DERIVED_KINDS, ITEM_KINDS, Memory, item_interval
+
+KINDS = ITEM_KINDS + DERIVED_KINDS
+
+
+class StoreError(RuntimeError):
+    pass
+
+
+class MemoryExists(StoreError):
+    """A memory with this id is stored already (re-upload with replace=True to overwrite)."""
+
+
+class MemoryNotFound(StoreError, KeyError):
+    pass
+
+
+@dataclass(frozen=True)
+class MemoryFilter:
+    agent: str | None = None
+    environment: str | None = None
+    start_after: float | None = None  # memory.start >= start_after
+    end_before: float | None = None  # memory.end <= end_before
+    has_failures: bool | None = None
+
+
+@dataclass(frozen=True)
+class ItemRow:
+    """What a backend persists for one narrative or derived item."""
+
+    kind: str
+    seq: int  # position in the uploaded list, so exports round-trip
+    id: str | None
+    type: str | None
+    start: float | None
+    end: float | None
+    doc: dict[str, Any]
+
+
+def item_rows(kind: str, items: Sequence[Mapping[str, Any]]) -> list[ItemRow]:
+    rows = []
+    for seq, item in enumerate(items):
+        start, end = item_interval(kind, item)
+        rows.append(ItemRow(kind, seq, item.get("id"), item.get("type"), start, end, dict(item)))
+    return rows
+
+
+def memory_header(memory: Memory, derived: Mapping[str, list[dict]], infos: list[series.SeriesInfo]) -> dict[str, Any]:
+    """The memory's stored header: v1 `memory` fields + counts + series index + extra top-level keys."""
+    doc = memory.doc
+    extra = {k: v for k, v in doc.items() if k not in (*ITEM_KINDS, "memory", "format")}
+    counts = {k: len(doc.get(k) or []) for k in ITEM_KINDS}
+    counts.update({k: len(v) for k, v in derived.items()})
+    counts["failures"] = sum(len(a.get("failures") or []) for a in doc.get("actions") or [])
+    counts["pose_samples"] = sum(len(p) for p in memory.poses)
+    counts["geometry_samples"] = sum(len(g) for g in memory.geometry)
+    return {
+        **doc["memory"],
+        "format": doc["format"],
+        "counts": counts,
+        "series": [i.as_dict() for i in infos],
+        "extra": extra,
+        "stored_at": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def split_memory(
+    memory: Memory, derived: Mapping[str, list[dict]], bucket_seconds: float = series.BUCKET_SECONDS
+) -> tuple[dict[str, Any], list[ItemRow], list[series.Bucket]]:
+    """Everything a backend writes for one memory: header, item rows, series buckets."""
+    pose_infos, pose_b = series.pose_buckets(memory.poses, bucket_seconds)
+    geo_infos, geo_b = series.geometry_buckets(memory.geometry, bucket_seconds)
+    rows = [r for kind in ITEM_KINDS for r in item_rows(kind, memory.doc.get(kind) or [])]
+    rows += [r for kind, items in derived.items() for r in item_rows(kind, items)]
+    return memory_header(memory, derived, pose_infos + geo_infos), rows, pose_b + geo_b
+
+
+class Store(ABC):
+    """Episodic memories, their items and their time-bucketed series."""
+
+    #: short backend name for /health ("sqlite", "mongodb")
+    name: str = "abstract"
+
+    # ------------------------------------------------------------------ primitives
+    @abstractmethod
+    def put_memory(self, memory: Memory, derived: Mapping[str, list[dict]], *, replace: bool = False) -> None:
+        """Store a memory with its derived items atomically; `MemoryExists` unless replace."""
+
+    @abstractmethod
+    def replace_derived(self, memory_id: str, derived: Mapping[str, list[dict]]) -> None:
+        """Atomically swap the given derived kinds (others stay); updates the header's counts."""
+
+    @abstractmethod
+    def delete_memory(self, memory_id: str) -> bool:
+        """Remove a memory and everything of it; False when there was none."""
+
+    @abstractmethod
+    def header(self, memory_id: str) -> dict[str, Any] | None:
+        """The stored header (see `memory_header`), or None."""
+
+    @abstractmethod
+    def list_headers(self, flt: MemoryFilter, offset: int = 0, limit: int = 50) -> tuple[list[dict[str, Any]], int]:
+        """Headers matching the filter ordered by start then id, and the total count."""
+
+    @abstractmethod
+    def items(
+        self,
+        memory_id: str,
+        kind: str,
+        *,
+        types: Collection[str] | None = None,
+        t_min: float | None = None,
+        t_max: float | None = None,
+        ids: Collection[str] | None = None,
+    ) -> list[dict[str, Any]]:
+        """Items of one kind in upload order; the optional bounds keep those whose indexed
+        [start, end] intersects [t_min, t_max] (closed; an open end counts as +inf)."""
+
+    @abstractmethod
+    def read_buckets(self, memory_id: str, refs: Sequence[tuple[str, int, int]]) -> list[series.Bucket]:
+        """Buckets by (kind, segment, index), in one round trip where the backend allows."""
+
+    @abstractmethod
+    def put_doc(self, collection: str, name: str, doc: dict[str, Any]) -> None:
+        """A named side document (e.g. a trained ESEC model)."""
+
+    @abstractmethod
+    def get_doc(self, collection: str, name: str) -> dict[str, Any] | None: ...
+
+    @abstractmethod
+    def list_docs(self, collection: str) -> list[str]: ...
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    # ------------------------------------------------------- defaults on primitives
+    def has_memory(self, memory_id: str) -> bool:
+        return self.header(memory_id) is not None
+
+    def memory_ids(self) -> list[str]:
+        headers, _ = self.list_headers(MemoryFilter(), 0, 10**9)
+        return [h["id"] for h in headers]
+
+    def series_index(self, memory_id: str, kind: str | None = None) -> list[series.SeriesInfo]:
+        head = self.header(memory_id)
+        if head is None:
+            raise MemoryNotFound(memory_id)
+        infos = [series.SeriesInfo.from_dict(d) for d in head["series"]]
+        return [i for i in infos if kind is None or i.kind == kind]
+
+    def load_memory(self, memory_id: str) -> Memory:
+        """The asserted memory as uploaded (derived items are not part of it)."""
+        head = self.header(memory_id)
+        if head is None:
+            raise MemoryNotFound(memory_id)
+        header = {k: v for k, v in head.items() if k not in ("format", "counts", "series", "extra", "stored_at")}
+        doc: dict[str, Any] = {"format": head["format"], "memory": header}
+        for kind in ITEM_KINDS:
+            doc[kind] = self.items(memory_id, kind)
+        doc.update(head.get("extra") or {})
+        infos = self.series_index(memory_id)
+        refs = [(i.kind, i.segment, b) for i in infos for b in range(len(i.bucket_t_first))]
+        by_series: dict[tuple[str, int], list[series.Bucket]] = {}
+        for b in self.read_buckets(memory_id, refs):
+            by_series.setdefault((b.kind, b.segment), []).append(b)
+        poses = [series.pose_segment(i, by_series[(i.kind, i.segment)]) for i in infos if i.kind == "pose"]
+        geometry = [series.geometry_track(i, by_series[(i.kind, i.segment)]) for i in infos if i.kind == "geometry"]
+        return Memory(doc=doc, poses=poses, geometry=geometry)
+
+    def derived(self, memory_id: str) -> dict[str, list[dict[str, Any]]]:
+        return {k: self.items(memory_id, k) for k in DERIVED_KINDS}
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

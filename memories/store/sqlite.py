@@ -1,0 +1,259 @@
+"""Embedded default store: one SQLite database (WAL) in a directory.
+
+Items are JSON documents with indexed columns (memory, kind, type, start, end); series are
+time-bucketed float64 blobs (`memories.series`), never one row per sample. A memory is written in
+one transaction, so a crash mid-upload rolls back to the previous state on the next open
+(SQLite's journal is the staging area). Connections are per thread; writes serialise on a lock.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+from collections.abc import Collection, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from memories import series
+from memories.model import Memory
+from memories.store.base import (
+    ItemRow,
+    MemoryExists,
+    MemoryFilter,
+    MemoryNotFound,
+    Store,
+    item_rows,
+    split_memory,
+)
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS memories (
+    id TEXT PRIMARY KEY, agent TEXT, environment TEXT, start REAL, "end" REAL,
+    has_failures INTEGER NOT NULL, header TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS memories_start ON memories(start, id);
+CREATE TABLE IF NOT EXISTS items (
+    memory TEXT NOT NULL, kind TEXT NOT NULL, seq INTEGER NOT NULL, id TEXT, type TEXT,
+    start REAL, "end" REAL, doc TEXT NOT NULL, PRIMARY KEY (memory, kind, seq)) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS items_type ON items(memory, kind, type);
+CREATE INDEX IF NOT EXISTS items_time ON items(memory, kind, start);
+CREATE INDEX IF NOT EXISTS items_id ON items(memory, kind, id);
+CREATE TABLE IF NOT EXISTS buckets (
+    memory TEXT NOT NULL, kind TEXT NOT NULL, segment INTEGER NOT NULL, idx INTEGER NOT NULL,
+    key TEXT NOT NULL, t_first REAL, t_last REAL, n INTEGER, width INTEGER,
+    t BLOB NOT NULL, v BLOB NOT NULL, next BLOB,
+    PRIMARY KEY (memory, kind, segment, idx)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS docs (
+    collection TEXT NOT NULL, name TEXT NOT NULL, doc TEXT NOT NULL, PRIMARY KEY (collection, name));
+"""
+
+INF = float("inf")
+
+
+class SQLiteStore(Store):
+    name = "sqlite"
+
+    def __init__(self, directory: str | Path, filename: str = "robomemory.sqlite3"):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.path = self.directory / filename
+        self._local = threading.local()
+        self._write_lock = threading.Lock()
+        self._conn().executescript(SCHEMA)
+
+    # ------------------------------------------------------------------ plumbing
+    def _conn(self) -> sqlite3.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            conn = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=NORMAL")
+            conn.execute("PRAGMA busy_timeout=30000")
+            self._local.conn = conn
+        return conn
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        conn = self._conn()
+        with self._write_lock:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+
+    @staticmethod
+    def _insert_items(conn: sqlite3.Connection, memory_id: str, rows: Sequence[ItemRow]) -> None:
+        conn.executemany(
+            'INSERT INTO items (memory, kind, seq, id, type, start, "end", doc) VALUES (?,?,?,?,?,?,?,?)',
+            ((memory_id, r.kind, r.seq, r.id, r.type, r.start, r.end, json.dumps(r.doc)) for r in rows),
+        )
+
+    @staticmethod
+    def _put_header(conn: sqlite3.Connection, head: dict[str, Any]) -> None:
+        conn.execute(
+            'INSERT OR REPLACE INTO memories (id, agent, environment, start, "end", has_failures, header)'
+            " VALUES (?,?,?,?,?,?,?)",
+            (
+                head["id"],
+                head.get("agent"),
+                head.get("environment"),
+                head["start"],
+                head["end"],
+                int(head["counts"].get("failures", 0) > 0),
+                json.dumps(head),
+            ),
+        )
+
+    @staticmethod
+    def _delete(conn: sqlite3.Connection, memory_id: str) -> int:
+        n = conn.execute("DELETE FROM memories WHERE id=?", (memory_id,)).rowcount
+        conn.execute("DELETE FROM items WHERE memory=?", (memory_id,))
+        conn.execute("DELETE FROM buckets WHERE memory=?", (memory_id,))
+        return n
+
+    # ---------------------------------------------------------------- primitives
+    def put_memory(self, memory: Memory, derived: Mapping[str, list[dict]], *, replace: bool = False) -> None:
+        head, rows, buckets = split_memory(memory, derived)
+        with self._transaction() as conn:
+            exists = conn.execute("SELECT 1 FROM memories WHERE id=?", (memory.id,)).fetchone()
+            if exists and not replace:
+                raise MemoryExists(memory.id)
+            self._delete(conn, memory.id)
+            self._insert_items(conn, memory.id, rows)
+            conn.executemany(
+                "INSERT INTO buckets (memory, kind, segment, idx, key, t_first, t_last, n, width, t, v, next)"
+                " VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    (
+                        memory.id,
+                        r["kind"],
+                        r["segment"],
+                        r["index"],
+                        r["key"],
+                        r["t_first"],
+                        r["t_last"],
+                        r["n"],
+                        r["width"],
+                        r["t"],
+                        r["v"],
+                        r["next"],
+                    )
+                    for r in (b.to_record() for b in buckets)
+                ),
+            )
+            self._put_header(conn, head)
+
+    def replace_derived(self, memory_id: str, derived: Mapping[str, list[dict]]) -> None:
+        with self._transaction() as conn:
+            row = conn.execute("SELECT header FROM memories WHERE id=?", (memory_id,)).fetchone()
+            if row is None:
+                raise MemoryNotFound(memory_id)
+            head = json.loads(row[0])
+            for kind, items in derived.items():
+                conn.execute("DELETE FROM items WHERE memory=? AND kind=?", (memory_id, kind))
+                self._insert_items(conn, memory_id, item_rows(kind, items))
+                head["counts"][kind] = len(items)
+            self._put_header(conn, head)
+
+    def delete_memory(self, memory_id: str) -> bool:
+        with self._transaction() as conn:
+            return self._delete(conn, memory_id) > 0
+
+    def header(self, memory_id: str) -> dict[str, Any] | None:
+        row = self._conn().execute("SELECT header FROM memories WHERE id=?", (memory_id,)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def list_headers(self, flt: MemoryFilter, offset: int = 0, limit: int = 50) -> tuple[list[dict[str, Any]], int]:
+        where, args = [], []
+        for column, value in (("agent", flt.agent), ("environment", flt.environment)):
+            if value is not None:
+                where.append(f"{column} = ?")
+                args.append(value)
+        if flt.start_after is not None:
+            where.append("start >= ?")
+            args.append(flt.start_after)
+        if flt.end_before is not None:
+            where.append('"end" <= ?')
+            args.append(flt.end_before)
+        if flt.has_failures is not None:
+            where.append("has_failures = ?")
+            args.append(int(flt.has_failures))
+        clause = (" WHERE " + " AND ".join(where)) if where else ""
+        conn = self._conn()
+        total = conn.execute(f"SELECT COUNT(*) FROM memories{clause}", args).fetchone()[0]
+        rows = conn.execute(
+            f"SELECT header FROM memories{clause} ORDER BY start, id LIMIT ? OFFSET ?", [*args, limit, offset]
+        ).fetchall()
+        return [json.loads(r[0]) for r in rows], total
+
+    def items(
+        self,
+        memory_id: str,
+        kind: str,
+        *,
+        types: Collection[str] | None = None,
+        t_min: float | None = None,
+        t_max: float | None = None,
+        ids: Collection[str] | None = None,
+    ) -> list[dict[str, Any]]:
+        sql = "SELECT doc FROM items WHERE memory=? AND kind=?"
+        args: list[Any] = [memory_id, kind]
+        for column, values in (("type", types), ("id", ids)):
+            if values is not None:
+                values = list(values)
+                sql += f" AND {column} IN ({','.join('?' * len(values))})"
+                args += values
+        if t_max is not None:
+            sql += " AND start <= ?"
+            args.append(t_max)
+        if t_min is not None:
+            sql += ' AND coalesce("end", ?) >= ?'
+            args += [INF, t_min]
+        sql += " ORDER BY seq"
+        return [json.loads(r[0]) for r in self._conn().execute(sql, args)]
+
+    def read_buckets(self, memory_id: str, refs: Sequence[tuple[str, int, int]]) -> list[series.Bucket]:
+        if not refs:
+            return []
+        out: list[series.Bucket] = []
+        conn = self._conn()
+        chunk = 300  # keeps the statement under SQLite's variable limit
+        for i in range(0, len(refs), chunk):
+            part = refs[i : i + chunk]
+            cond = " OR ".join("(kind=? AND segment=? AND idx=?)" for _ in part)
+            args: list[Any] = [memory_id]
+            for ref in part:
+                args.extend(ref)
+            rows = conn.execute(
+                f"SELECT kind, key, segment, idx, n, width, t, v, next FROM buckets WHERE memory=? AND ({cond})",
+                args,
+            )
+            out.extend(
+                series.Bucket.from_record(
+                    {"kind": k, "key": key, "segment": s, "index": ix, "n": n, "width": w, "t": t, "v": v, "next": nx}
+                )
+                for k, key, s, ix, n, w, t, v, nx in rows
+            )
+        return out
+
+    def put_doc(self, collection: str, name: str, doc: dict[str, Any]) -> None:
+        with self._transaction() as conn:
+            conn.execute("INSERT OR REPLACE INTO docs VALUES (?,?,?)", (collection, name, json.dumps(doc)))
+
+    def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
+        row = self._conn().execute("SELECT doc FROM docs WHERE collection=? AND name=?", (collection, name)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def list_docs(self, collection: str) -> list[str]:
+        rows = self._conn().execute("SELECT name FROM docs WHERE collection=? ORDER BY name", (collection,))
+        return [r[0] for r in rows]
+
+    def close(self) -> None:
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            conn.close()
+            self._local.conn = None

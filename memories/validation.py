@@ -1,0 +1,334 @@
+"""Validation of v1 documents: every problem is reported with a JSON pointer (RFC 6901).
+
+Validation is total before anything is stored: `parse_memory` either returns a complete
+`Memory` or raises `InvalidMemory` listing all problems it found, so ingestion is
+all-or-nothing. Big numeric arrays are checked with numpy, not pydantic, so a million samples
+validate in milliseconds.
+"""
+
+from __future__ import annotations
+
+import json
+import uuid
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from memories.model import GeometryTrack, Memory, PoseSegment
+from memories.schema import FORMAT_V1, MemoryDocument
+
+QUATERNION_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class Problem:
+    pointer: str
+    message: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {"pointer": self.pointer, "detail": self.message}
+
+
+class InvalidMemory(ValueError):
+    """The upload cannot be stored; `problems` says where and why."""
+
+    def __init__(self, problems: list[Problem], title: str = "Invalid episodic memory"):
+        super().__init__(f"{title}: " + "; ".join(f"{p.pointer or '/'}: {p.message}" for p in problems))
+        self.problems = problems
+        self.title = title
+
+
+def pointer(*parts: Any) -> str:
+    """JSON pointer from path parts, escaping `~` and `/` as RFC 6901 says."""
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def _reject_constant(value: str) -> float:
+    raise ValueError(f"{value} is not a JSON number")
+
+
+def loads(body: bytes | str) -> Any:
+    """Strict JSON: NaN and Infinity are errors (Python's json accepts them by default)."""
+    if isinstance(body, bytes | bytearray) and not body.strip():
+        raise InvalidMemory([Problem("", "the request body is empty")], "Empty body")
+    if isinstance(body, str) and not body.strip():
+        raise InvalidMemory([Problem("", "the request body is empty")], "Empty body")
+    try:
+        return json.loads(body, parse_constant=_reject_constant)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InvalidMemory([Problem("", f"not valid JSON: {exc}")], "Invalid JSON") from exc
+
+
+# --------------------------------------------------------------------------- arrays
+
+
+def _array(value: Any, where: str, width: int | None, problems: list[Problem]) -> np.ndarray | None:
+    """A finite float64 array of shape (n,) or (n, width), or None with a problem added."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        problems.append(Problem(where, "must be an array of numbers" + (f" triples/quads ({width})" if width else "")))
+        return None
+    expected = 1 if width is None else 2
+    if arr.ndim != expected or (width is not None and arr.shape[1] != width):
+        if arr.size == 0 and arr.ndim == 1:
+            return arr.reshape(0, width) if width else arr
+        problems.append(Problem(where, f"must have shape (n{', ' + str(width) if width else ''})"))
+        return None
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        row = int(np.argwhere(bad)[0][0])
+        problems.append(Problem(f"{where}/{row}", "must be a finite number (no NaN or infinity)"))
+        return None
+    return arr
+
+
+def _times(value: Any, where: str, problems: list[Problem]) -> np.ndarray | None:
+    t = _array(value, where, None, problems)
+    if t is None:
+        return None
+    if t.size == 0:
+        problems.append(Problem(where, "must hold at least one time stamp"))
+        return None
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        k = int(np.argmax(steps <= 0)) + 1
+        problems.append(Problem(f"{where}/{k}", "time stamps must be strictly increasing"))
+        return None
+    return t
+
+
+def _same_length(arr: np.ndarray | None, n: int, where: str, problems: list[Problem]) -> bool:
+    if arr is None:
+        return False
+    if arr.shape[0] != n:
+        problems.append(Problem(where, f"has {arr.shape[0]} samples but `t` has {n}"))
+        return False
+    return True
+
+
+def _source(entry: Mapping[str, Any], name: str, arrays: Mapping[str, np.ndarray]) -> Any:
+    prefix = entry.get("npz")
+    if prefix is None:
+        return entry.get(name)
+    return arrays.get(f"{prefix}/{name}")
+
+
+def _pose_segment(
+    i: int, entry: Mapping[str, Any], arrays: Mapping[str, np.ndarray], problems: list[Problem]
+) -> PoseSegment | None:
+    base = pointer("poses", i)
+    missing = [k for k in ("t", "position", "orientation") if _source(entry, k, arrays) is None]
+    if missing:
+        where = f"npz part `{entry['npz']}/…`" if entry.get("npz") else "the entry"
+        problems.extend(Problem(f"{base}/{k}", f"missing from {where}") for k in missing)
+        return None
+    t = _times(_source(entry, "t", arrays), f"{base}/t", problems)
+    pos = _array(_source(entry, "position", arrays), f"{base}/position", 3, problems)
+    quat = _array(_source(entry, "orientation", arrays), f"{base}/orientation", 4, problems)
+    if t is None:
+        return None
+    ok_pos = _same_length(pos, len(t), f"{base}/position", problems)
+    ok_quat = _same_length(quat, len(t), f"{base}/orientation", problems)
+    if not (ok_pos and ok_quat):
+        return None
+    norms = np.linalg.norm(quat, axis=1)
+    off = np.abs(norms - 1.0) > QUATERNION_TOLERANCE
+    if off.any():
+        k = int(np.argmax(off))
+        problems.append(
+            Problem(f"{base}/orientation/{k}", f"quaternion norm {norms[k]:.9f} is not 1 (±{QUATERNION_TOLERANCE})")
+        )
+        return None
+    return PoseSegment(entry["frame"], entry["parent"], t, pos, quat)
+
+
+def _geometry_track(
+    i: int, entry: Mapping[str, Any], arrays: Mapping[str, np.ndarray], problems: list[Problem]
+) -> GeometryTrack | None:
+    base = pointer("geometry", i)
+    raw_t = _source(entry, "t", arrays)
+    if raw_t is None:
+        problems.append(Problem(f"{base}/t", "missing"))
+        return None
+    t = _times(raw_t, f"{base}/t", problems)
+    cols: dict[str, np.ndarray | None] = {}
+    for name in ("aabb_min", "aabb_max", "centroid"):
+        raw = _source(entry, name, arrays)
+        if raw is not None:
+            cols[name] = _array(raw, f"{base}/{name}", 3, problems)
+    if not cols:
+        problems.append(Problem(base, "needs `aabb_min` and `aabb_max`, or `centroid`"))
+        return None
+    if ("aabb_min" in cols) != ("aabb_max" in cols):
+        problems.append(Problem(base, "`aabb_min` and `aabb_max` go together"))
+        return None
+    if t is None or not all(_same_length(a, len(t), f"{base}/{k}", problems) for k, a in cols.items()):
+        return None
+    if "aabb_min" in cols:
+        inverted = (cols["aabb_min"] > cols["aabb_max"]).any(axis=1)
+        if inverted.any():
+            problems.append(Problem(f"{base}/aabb_min/{int(np.argmax(inverted))}", "exceeds `aabb_max`"))
+            return None
+    extra = {k: v for k, v in entry.items() if k not in ("object", "t", "npz", *cols)}
+    return GeometryTrack(entry["object"], t, cols.get("aabb_min"), cols.get("aabb_max"), cols.get("centroid"), extra)
+
+
+# ------------------------------------------------------------------- cross-references
+
+
+def _all_ids(doc: Mapping[str, Any]) -> Iterable[tuple[str, str]]:
+    for kind in ("objects", "events", "actions", "motions", "reasoning", "annotations"):
+        for i, item in enumerate(doc.get(kind) or []):
+            yield pointer(kind, i, "id"), item["id"]
+    for i, action in enumerate(doc.get("actions") or []):
+        for j, failure in enumerate(action.get("failures") or []):
+            yield pointer("actions", i, "failures", j, "id"), failure["id"]
+
+
+def _check_unique_ids(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    seen: dict[str, str] = {}
+    for where, ident in _all_ids(doc):
+        if ident in seen:
+            problems.append(Problem(where, f"duplicate id {ident!r} (first at {seen[ident]})"))
+        else:
+            seen[ident] = where
+
+
+def _references(doc: Mapping[str, Any]) -> Iterable[tuple[str, str, str]]:
+    """(pointer, referenced id, kind it must be) for every cross-reference of v1."""
+    for i, o in enumerate(doc.get("objects") or []):
+        for j, part in enumerate(o.get("parts") or []):
+            yield pointer("objects", i, "parts", j), part, "objects"
+    for i, e in enumerate(doc.get("events") or []):
+        for j, ob in enumerate(e["objects"]):
+            yield pointer("events", i, "objects", j), ob, "objects"
+        for key in ("fluid", "source", "target"):
+            if e.get(key) is not None:
+                yield pointer("events", i, key), e[key], "objects"
+    for i, a in enumerate(doc.get("actions") or []):
+        if a.get("parent") is not None:
+            yield pointer("actions", i, "parent"), a["parent"], "actions"
+        for j, p in enumerate(a.get("participants") or []):
+            yield pointer("actions", i, "participants", j, "object"), p["object"], "objects"
+    for i, m in enumerate(doc.get("motions") or []):
+        yield pointer("motions", i, "part_moved"), m["part_moved"], "objects"
+    for i, r in enumerate(doc.get("reasoning") or []):
+        if r.get("action") is not None:
+            yield pointer("reasoning", i, "action"), r["action"], "actions"
+    for i, c in enumerate(doc.get("contacts") or []):
+        for j, ob in enumerate(c["objects"]):
+            yield pointer("contacts", i, "objects", j), ob, "objects"
+    for i, a in enumerate(doc.get("annotations") or []):
+        for j, ob in enumerate(a.get("objects") or []):
+            yield pointer("annotations", i, "objects", j), ob, "objects"
+    for i, g in enumerate(doc.get("geometry") or []):
+        yield pointer("geometry", i, "object"), g["object"], "objects"
+
+
+def _check_references(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    known = {kind: {x["id"] for x in doc.get(kind) or []} for kind in ("objects", "actions")}
+    for where, ref, kind in _references(doc):
+        if ref not in known[kind]:
+            problems.append(Problem(where, f"{ref!r} is not one of the memory's {kind}"))
+
+
+def _check_intervals(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    header = doc["memory"]
+    if header["end"] < header["start"]:
+        problems.append(Problem("/memory/end", "ends before the memory starts"))
+    for kind in ("actions", "motions", "reasoning", "annotations"):
+        for i, item in enumerate(doc.get(kind) or []):
+            if item.get("end") is not None and item["end"] < item["start"]:
+                problems.append(
+                    Problem(pointer(kind, i, "end"), f"ends ({item['end']}) before it starts ({item['start']})")
+                )
+    for i, c in enumerate(doc.get("contacts") or []):
+        for j, (t0, t1) in enumerate(c["intervals"]):
+            if t1 < t0:
+                problems.append(Problem(pointer("contacts", i, "intervals", j), "ends before it starts"))
+
+
+def _check_action_tree(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    parent = {a["id"]: a.get("parent") for a in doc.get("actions") or []}
+    for i, a in enumerate(doc.get("actions") or []):
+        seen, node = {a["id"]}, a.get("parent")
+        while node is not None and node in parent:
+            if node in seen:
+                problems.append(Problem(pointer("actions", i, "parent"), "the action tree has a cycle here"))
+                break
+            seen.add(node)
+            node = parent[node]
+
+
+def _check_frame_segments(segments: list[tuple[int, PoseSegment]], problems: list[Problem]) -> None:
+    """A frame may be re-parented over time, but its entries must not overlap in time."""
+    by_frame: dict[str, list[tuple[int, PoseSegment]]] = {}
+    for i, seg in segments:
+        by_frame.setdefault(seg.frame, []).append((i, seg))
+    for entries in by_frame.values():
+        entries.sort(key=lambda e: e[1].t[0])
+        for (_, a), (j, b) in zip(entries, entries[1:], strict=False):
+            if b.t[0] <= a.t[-1]:
+                problems.append(
+                    Problem(pointer("poses", j, "t", 0), f"overlaps another entry of frame {b.frame!r} in time")
+                )
+
+
+# ------------------------------------------------------------------------ entry point
+
+
+def _pydantic_problems(err: ValidationError) -> list[Problem]:
+    return [Problem(pointer(*e["loc"]), e["msg"]) for e in err.errors()]
+
+
+def _strip_arrays(entries: list[Any], keys: tuple[str, ...]) -> list[Any]:
+    return [{k: v for k, v in e.items() if k not in keys} if isinstance(e, dict) else e for e in entries]
+
+
+def parse_memory(raw: Any, arrays: Mapping[str, np.ndarray] | None = None) -> Memory:
+    """Validate a decoded v1 document (and its `.npz` arrays) into a `Memory`, or raise."""
+    arrays = arrays or {}
+    if not isinstance(raw, dict):
+        raise InvalidMemory([Problem("", "the document must be a JSON object")])
+    if raw.get("format") != FORMAT_V1:
+        found = raw.get("format")
+        raise InvalidMemory([Problem("/format", f"must be {FORMAT_V1!r}, found {found!r}")], "Unsupported format")
+    poses = raw.get("poses") or []
+    geometry = raw.get("geometry") or []
+    light = dict(raw)
+    if isinstance(poses, list):
+        light["poses"] = _strip_arrays(poses, ("t", "position", "orientation"))
+    if isinstance(geometry, list):
+        light["geometry"] = _strip_arrays(geometry, ("t", "aabb_min", "aabb_max", "centroid"))
+    try:
+        model = MemoryDocument.model_validate(light)
+    except ValidationError as err:
+        raise InvalidMemory(_pydantic_problems(err)) from err
+    doc = model.model_dump(mode="json", exclude_none=True)
+    problems: list[Problem] = []
+    _check_unique_ids(doc, problems)
+    _check_references(doc, problems)
+    _check_intervals(doc, problems)
+    _check_action_tree(doc, problems)
+    segments = []
+    for i, entry in enumerate(doc.pop("poses")):
+        full = {**entry, **{k: poses[i][k] for k in ("t", "position", "orientation") if k in poses[i]}}
+        seg = _pose_segment(i, full, arrays, problems)
+        if seg is not None:
+            segments.append((i, seg))
+    _check_frame_segments(segments, problems)
+    tracks = []
+    for i, entry in enumerate(doc.pop("geometry")):
+        full = {**entry, **{k: geometry[i][k] for k in ("t", "aabb_min", "aabb_max", "centroid") if k in geometry[i]}}
+        track = _geometry_track(i, full, arrays, problems)
+        if track is not None:
+            tracks.append(track)
+    if problems:
+        raise InvalidMemory(problems)
+    if not doc["memory"].get("id"):
+        doc["memory"]["id"] = uuid.uuid4().hex[:16]
+    return Memory(doc=doc, poses=[s for _, s in segments], geometry=tracks)
