@@ -9,6 +9,7 @@ validate in milliseconds.
 from __future__ import annotations
 
 import json
+import math
 import uuid
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -46,18 +47,15 @@ def pointer(*parts: Any) -> str:
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
 
 
-def _reject_constant(value: str) -> float:
-    raise ValueError(f"{value} is not a JSON number")
-
-
 def loads(body: bytes | str) -> Any:
-    """Strict JSON: NaN and Infinity are errors (Python's json accepts them by default)."""
+    """Decode JSON. `NaN`/`Infinity` literals decode to floats so that validation can reject
+    them with a pointer to the field that holds them."""
     if isinstance(body, bytes | bytearray) and not body.strip():
         raise InvalidMemory([Problem("", "the request body is empty")], "Empty body")
     if isinstance(body, str) and not body.strip():
         raise InvalidMemory([Problem("", "the request body is empty")], "Empty body")
     try:
-        return json.loads(body, parse_constant=_reject_constant)
+        return json.loads(body)
     except (ValueError, UnicodeDecodeError) as exc:
         raise InvalidMemory([Problem("", f"not valid JSON: {exc}")], "Invalid JSON") from exc
 
@@ -252,6 +250,24 @@ def _check_intervals(doc: Mapping[str, Any], problems: list[Problem]) -> None:
                 problems.append(Problem(pointer("contacts", i, "intervals", j), "ends before it starts"))
 
 
+def _non_finite(value: Any, path: tuple[Any, ...]) -> Iterable[tuple[Any, ...]]:
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            yield path
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield from _non_finite(v, (*path, k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _non_finite(v, (*path, i))
+
+
+def _check_finite(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    """Free-form fields (meta, params, extra keys) must be finite too: JSON has no NaN."""
+    for path in _non_finite(dict(doc), ()):
+        problems.append(Problem(pointer(*path), "must be a finite number (no NaN or infinity)"))
+
+
 def _check_action_tree(doc: Mapping[str, Any], problems: list[Problem]) -> None:
     parent = {a["id"]: a.get("parent") for a in doc.get("actions") or []}
     for i, a in enumerate(doc.get("actions") or []):
@@ -310,6 +326,7 @@ def parse_memory(raw: Any, arrays: Mapping[str, np.ndarray] | None = None) -> Me
         raise InvalidMemory(_pydantic_problems(err)) from err
     doc = model.model_dump(mode="json", exclude_none=True)
     problems: list[Problem] = []
+    _check_finite({k: v for k, v in doc.items() if k not in ("poses", "geometry")}, problems)
     _check_unique_ids(doc, problems)
     _check_references(doc, problems)
     _check_intervals(doc, problems)

@@ -1,0 +1,29 @@
+# Production-like stack: MongoDB + the robomemory API. (Docker is not available on the dev
+# machines; tests/test_compose.py checks this wiring.)
+services:
+  mongo:
+    image: mongo:7
+    restart: unless-stopped
+    volumes:
+      - mongo-data:/data/db
+    healthcheck:
+      test: ["CMD", "mongosh", "--quiet", "--eval", "db.adminCommand('ping').ok"]
+      interval: 5s
+      timeout: 5s
+      retries: 20
+      start_period: 10s
+
+  api:
+    build: .
+    restart: unless-stopped
+    environment:
+      ROBOMEMORY_STORE: mongodb://mongo:27017/robomemory
+    depends_on:
+      mongo:
+        condition: service_healthy
+    ports:
+      - "8000:8000"
+    command: ["robomemory", "serve", "--host", "0.0.0.0", "--port", "8000", "--samples"]
+
+volumes:
+  mongo-data:

@@ -1,0 +1,50 @@
+"""The FastAPI application: settings -> store -> routers."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from memories.store.base import Store
+from service import problems
+from service.config import Settings
+from service.limits import BodyLimit
+
+#: routers by module; each exports `router`. Add a resource by adding its module here.
+ROUTERS = (
+    "service.routes.health",
+    "service.routes.memories",
+)
+
+
+def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        yield
+        if store is None:
+            app.state.store.close()
+
+    app = FastAPI(
+        title="robomemory",
+        description="Knowledge base for robot episodic memories: force events, poses, spatial relations, queries.",
+        version="0.1.0",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    if store is None:
+        from memories.store import open_store
+
+        store_obj = open_store(settings.store_url())
+    else:
+        store_obj = store
+    app.state.store = store_obj
+    problems.install(app)
+    for name in ROUTERS:
+        app.include_router(importlib.import_module(name).router)
+    app.add_middleware(BodyLimit, limit=settings.max_body)
+    return app

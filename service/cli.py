@@ -1,0 +1,157 @@
+"""`robomemory` command line: serve, load, export, list, validate."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import track
+from rich.table import Table
+
+from memories.validation import InvalidMemory, loads, parse_memory
+
+app = typer.Typer(help="robomemory: a knowledge base for robot episodic memories.", no_args_is_help=True)
+console = Console(stderr=True)
+StoreOpt = Annotated[
+    str | None, typer.Option("--store", help="store URL or directory (default: $ROBOMEMORY_STORE or ./var)")
+]
+SAMPLES = Path(__file__).resolve().parents[1] / "memories" / "samples"
+
+
+def _store(url: str | None):
+    from memories.store import open_store
+    from service.config import Settings
+
+    return open_store(url or Settings().store_url())
+
+
+def _format_for(path: Path) -> str | None:
+    """Which importer a path needs (None: a v1 JSON file)."""
+    if path.is_dir():
+        return "knowrob-mongodump"
+    if path.suffix.lower() in (".owl", ".rdf", ".xml"):
+        return "knowrob-owl"
+    return None
+
+
+def _load_path(store, path: Path, replace: bool) -> str:
+    from service import pipeline
+
+    fmt = _format_for(path)
+    if fmt == "knowrob-mongodump":
+        from memories.importers.knowrob_mongodump import import_directory
+
+        doc, arrays = import_directory(path)
+        return pipeline.ingest_document(store, doc, arrays, replace=replace)
+    if fmt is not None:
+        return pipeline.ingest_import(store, fmt, {path.name: path.read_bytes()}, replace=replace)
+    return pipeline.ingest_document(store, loads(path.read_bytes()), replace=replace)
+
+
+def load_samples(store) -> list[str]:
+    """Load (or refresh) the bundled sample memories."""
+    return [_load_path(store, p, replace=True) for p in sorted(SAMPLES.glob("*.json"))]
+
+
+@app.command()
+def serve(
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    samples: Annotated[bool, typer.Option(help="load the bundled sample memories first")] = False,
+    store: StoreOpt = None,
+) -> None:
+    """Run the REST service (and dashboards) with uvicorn."""
+    import uvicorn
+
+    from service.app import create_app
+    from service.config import Settings
+
+    settings = Settings()
+    if store:
+        settings.store = store
+    st = _store(settings.store_url())
+    if samples:
+        ids = load_samples(st)
+        console.print(f"loaded {len(ids)} sample memories: {', '.join(ids)}")
+    uvicorn.run(create_app(settings, st), host=host, port=port, log_level=os.environ.get("LOG_LEVEL", "info"))
+
+
+@app.command()
+def load(
+    files: Annotated[list[Path], typer.Argument(help="v1 JSON files, KnowRob .owl logs or mongodump directories")],
+    replace: bool = False,
+    store: StoreOpt = None,
+) -> None:
+    """Validate, derive and store memories (all or nothing per file)."""
+    st = _store(store)
+    failed = 0
+    for path in track(files, description="loading", console=console):
+        try:
+            memory_id = _load_path(st, path, replace)
+            console.print(f"[green]stored[/green] {path} -> {memory_id}")
+        except InvalidMemory as exc:
+            failed += 1
+            console.print(f"[red]rejected[/red] {path}: {exc}")
+        except Exception as exc:  # noqa: BLE001 - report and go on with the next file
+            failed += 1
+            console.print(f"[red]failed[/red] {path}: {type(exc).__name__}: {exc}")
+    raise typer.Exit(1 if failed else 0)
+
+
+@app.command()
+def export(memory_id: str, store: StoreOpt = None) -> None:
+    """Print a memory as v1 JSON."""
+    from memories.export import to_v1
+
+    st = _store(store)
+    if not st.has_memory(memory_id):
+        console.print(f"[red]no memory {memory_id!r}[/red]")
+        raise typer.Exit(1)
+    json.dump(to_v1(st.load_memory(memory_id)), sys.stdout)
+    sys.stdout.write("\n")
+
+
+@app.command("list")
+def list_memories(store: StoreOpt = None) -> None:
+    """List stored memories."""
+    from memories.store.base import MemoryFilter
+
+    heads, total = _store(store).list_headers(MemoryFilter(), 0, 10**6)
+    table = Table("id", "name", "agent", "environment", "start", "end", "actions", "failures")
+    for h in heads:
+        c = h["counts"]
+        table.add_row(
+            h["id"],
+            h["name"],
+            str(h.get("agent")),
+            str(h.get("environment")),
+            f"{h['start']:.3f}",
+            f"{h['end']:.3f}",
+            str(c.get("actions", 0)),
+            str(c.get("failures", 0)),
+        )
+    Console().print(table)
+    console.print(f"{total} memories")
+
+
+@app.command()
+def validate(file: Path) -> None:
+    """Check a v1 JSON file offline; prints each problem with its JSON pointer."""
+    try:
+        memory = parse_memory(loads(file.read_bytes()))
+    except InvalidMemory as exc:
+        for p in exc.problems:
+            typer.echo(f"{file}: {p.pointer or '/'}: {p.message}")
+        raise typer.Exit(1) from None
+    typer.echo(
+        f"{file}: valid ({sum(len(memory.items(k)) for k in memory.doc if isinstance(memory.doc[k], list))} items)"
+    )
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,23 @@
+"""Health and schema."""
+
+from __future__ import annotations
+
+from importlib.metadata import version
+from typing import Any
+
+from fastapi import APIRouter
+
+from memories.schema import json_schema
+from service.deps import StoreDep
+
+router = APIRouter(tags=["service"])
+
+
+@router.get("/health")
+def health(store: StoreDep) -> dict[str, Any]:
+    return {"status": "ok", "store": store.name, "version": version("robomemory")}
+
+
+@router.get("/schema/memory-v1.json", summary="JSON Schema of the v1 memory format")
+def schema() -> dict[str, Any]:
+    return json_schema()
