@@ -1,0 +1,70 @@
+"""Store backends and `open_store`, which picks one from a registry by URL scheme.
+
+`mongodb://host:port/db` (and `mongodb+srv://`) -> `MongoStore`; `sqlite:///path`, a plain
+directory path, or None (-> env `ROBOMEMORY_STORE`, else the `ROBOMEMORY_DATA` directory,
+default `./var`) -> the embedded `SQLiteStore`. Backends are imported lazily so that the
+embedded store never needs pymongo and vice versa. Register another backend by adding one
+line to `BACKENDS`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+from memories.store.base import MemoryExists, MemoryFilter, MemoryNotFound, Store, StoreError
+
+
+def _mongo(url: str) -> Store:
+    return importlib.import_module("memories.store.mongo").MongoStore(url)
+
+
+def _sqlite(url: str) -> Store:
+    return importlib.import_module("memories.store.sqlite").SQLiteStore(_sqlite_directory(url))
+
+
+#: URL scheme -> factory taking the full URL.
+BACKENDS: dict[str, Callable[[str], Store]] = {
+    "mongodb": _mongo,
+    "mongodb+srv": _mongo,
+    "sqlite": _sqlite,
+}
+
+DEFAULT_DATA = "./var"
+
+
+def _sqlite_directory(url: str) -> Path:
+    """`sqlite:///abs/dir` -> /abs/dir, `sqlite://rel/dir` -> rel/dir, a plain path -> itself."""
+    if url.startswith("sqlite://"):
+        rest = url[len("sqlite://") :]
+        return Path(rest or DEFAULT_DATA)
+    return Path(url)
+
+
+def default_url() -> str:
+    """`ROBOMEMORY_STORE`, else the `ROBOMEMORY_DATA` directory, else `./var`."""
+    return os.environ.get("ROBOMEMORY_STORE") or os.environ.get("ROBOMEMORY_DATA") or DEFAULT_DATA
+
+
+def scheme(url: str) -> str | None:
+    """The registry key of a store URL; None for a plain directory path."""
+    head, sep, _ = url.partition("://")
+    return head.lower() if sep else None
+
+
+def open_store(url: str | None = None) -> Store:
+    """Open the backend named by `url` (see module docstring); plain paths are SQLite directories."""
+    url = url or default_url()
+    key = scheme(url)
+    if key is None:
+        return _sqlite(url)
+    try:
+        factory = BACKENDS[key]
+    except KeyError:
+        raise ValueError(f"unknown store URL scheme {key!r} (known: {', '.join(sorted(BACKENDS))})") from None
+    return factory(url)
+
+
+__all__ = ["BACKENDS", "MemoryExists", "MemoryFilter", "MemoryNotFound", "Store", "StoreError", "open_store"]

@@ -1,0 +1,462 @@
+"""MongoDB backend (pymongo), selected by `ROBOMEMORY_STORE=mongodb://host:port/db`.
+
+Layout (database from the URL path, default `robomemory`):
+
+* `memories`: one header document per memory, `{_id: memory id, rev, gens: {kind: gen}, head}`.
+  `head` is `base.memory_header(...)`; `gens` names, per item kind and for `series`, the upload
+  generation whose documents are the current ones; `rev` changes with every commit.
+* `items_<kind>` (one collection per item kind, so every index holds one kind only):
+  `{memory, gen, seq, id, type, start, end, doc}`; indexes (memory, gen, seq) unique,
+  (memory, gen, type), (memory, gen, start), (memory, gen, id).
+* `buckets`: `series.Bucket.to_record()` plus `memory`, `gen` (bytes become BSON binary);
+  unique index (memory, gen, kind, segment, index).
+* `docs`: named side documents `{collection, name, doc}`, unique index (collection, name).
+* `staging`: the write journal (below), `{_id: gen, memory, owner, touched, targets}`.
+
+Atomicity without transactions. Every item and bucket document carries its memory id and the
+`gen` (a fresh random id) of the write that made it, and readers only read documents whose gen is
+the one the header names for that kind. A write (1) inserts a journal record listing every
+(kind, gen) it may leave behind, (2) stages all its documents under the new gen with unordered
+bulk inserts, (3) commits with ONE single-document write of the header (insert, or replace /
+`$set` guarded by the previous `rev`, so a concurrent writer loses instead of interleaving),
+then (4) deletes the documents of every listed (kind, gen) the header does not name - the old
+generation after a commit, its own staging after a failure - and drops the journal record. A
+process killed anywhere leaves a journal record behind; `recover()` runs at start-up and settles
+records whose lease (`touched`, renewed after every staged batch) is older than `stale_after`
+seconds, so a store opened while another process is mid-upload leaves that upload alone, and an
+uploader whose lease was taken over aborts before its commit. `recover(full=True)` additionally
+sweeps documents no journal record names (gen not current, or no header at all).
+
+A reader racing a replace may find the old generation already deleted after it read the header
+(it then sees no items); it never sees a mixture of two generations.
+
+Query shapes. Bucket reads are one `find` per call: an `$or` whose branches pin memory, gen,
+kind, segment and a contiguous run of bucket indexes, hinted to the bucket index. Items queries
+are hinted too (ids, else types, else time, else upload order). The hints are documented MongoDB
+(`cursor.hint`) and keep plans bounded on servers whose planner would otherwise fall back to a
+collection scan for `$or` / `$in` (SecantusDB 0.7, the test server, does so unhinted).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import uuid
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import pymongo
+from pymongo.collection import Collection as MongoCollection
+from pymongo.errors import DuplicateKeyError, PyMongoError
+
+from memories import series
+from memories.model import DERIVED_KINDS, Memory
+from memories.store.base import (
+    KINDS,
+    ItemRow,
+    MemoryExists,
+    MemoryFilter,
+    MemoryNotFound,
+    Store,
+    StoreError,
+    item_rows,
+    split_memory,
+)
+
+SERIES = "series"
+GEN_KINDS: tuple[str, ...] = (*KINDS, SERIES)
+STALE_AFTER = 300.0  # seconds without lease renewal before a staging record counts as dead
+BATCH_BYTES = 16 * 1024 * 1024  # staged per insert_many; the lease is renewed between batches
+BATCH_DOCS = 10_000
+REFS_PER_QUERY = 20_000  # keeps one bucket query document far below the 16 MiB BSON limit
+
+ITEM_INDEXES: dict[str, list[tuple[str, int]]] = {
+    "seq": [("memory", 1), ("gen", 1), ("seq", 1)],
+    "type": [("memory", 1), ("gen", 1), ("type", 1)],
+    "start": [("memory", 1), ("gen", 1), ("start", 1)],
+    "id": [("memory", 1), ("gen", 1), ("id", 1)],
+}
+BUCKET_INDEX = [("memory", 1), ("gen", 1), ("kind", 1), ("segment", 1), ("index", 1)]
+
+
+class ConcurrentWrite(StoreError):
+    """Another writer committed to this memory (or took over this write) first."""
+
+
+def _new_gen() -> str:
+    return uuid.uuid4().hex
+
+
+def _index_name(keys: list[tuple[str, int]]) -> str:
+    return "_".join(f"{k}_{d}" for k, d in keys)
+
+
+@dataclass
+class _Lease:
+    """One journal record this process owns: what to clean up if the write does not finish."""
+
+    gen: str
+    memory: str
+    owner: str
+    targets: list[tuple[str, str]]  # (kind, gen) pairs that must not survive unless current
+
+
+class MongoStore(Store):
+    """Episodic memories in MongoDB; see the module docstring for the commit protocol."""
+
+    name = "mongodb"
+
+    def __init__(self, url: str, *, stale_after: float = STALE_AFTER, full_recovery: bool = False) -> None:
+        self._client: pymongo.MongoClient = pymongo.MongoClient(url)
+        self._db = self._client.get_default_database("robomemory")
+        self._headers = self._db["memories"]
+        self._buckets = self._db["buckets"]
+        self._docs = self._db["docs"]
+        self._staging = self._db["staging"]
+        self._ensure_indexes()
+        self.recover(stale_after, full=full_recovery)
+
+    # ------------------------------------------------------------------ set-up
+    def _coll(self, kind: str) -> MongoCollection:
+        """The collection holding documents of `kind` (an item kind, or `series`)."""
+        if kind == SERIES:
+            return self._buckets
+        if kind not in KINDS:
+            raise ValueError(f"unknown item kind {kind!r}")
+        return self._db[f"items_{kind}"]
+
+    def _ensure_indexes(self) -> None:
+        """Idempotent: existing indexes with the same keys are left as they are."""
+        for kind in KINDS:
+            coll = self._coll(kind)
+            for what, keys in ITEM_INDEXES.items():
+                coll.create_index(keys, name=_index_name(keys), unique=what == "seq")
+        self._buckets.create_index(BUCKET_INDEX, name=_index_name(BUCKET_INDEX), unique=True)
+        for field in ("agent", "environment"):
+            self._headers.create_index([(f"head.{field}", 1), ("head.start", 1), ("_id", 1)])
+        self._headers.create_index([("head.start", 1), ("_id", 1)])
+        self._docs.create_index([("collection", 1), ("name", 1)], unique=True)
+        self._staging.create_index([("touched", 1)])
+
+    # ------------------------------------------------------------- staging journal
+    def _open_lease(self, memory_id: str, gen: str, targets: list[tuple[str, str]]) -> _Lease:
+        lease = _Lease(gen, memory_id, _new_gen(), targets)
+        self._staging.insert_one(
+            {"_id": gen, "memory": memory_id, "owner": lease.owner, "touched": time.time(),
+             "targets": [{"kind": k, "gen": g} for k, g in targets]}
+        )
+        return lease
+
+    def _renew(self, lease: _Lease) -> None:
+        """Extend the lease; fails when a recovering process has taken the write over."""
+        res = self._staging.update_one({"_id": lease.gen, "owner": lease.owner}, {"$set": {"touched": time.time()}})
+        if res.matched_count == 0:
+            raise ConcurrentWrite(f"staging of {lease.memory!r} was taken over by recovery")
+
+    def _settle(self, lease: _Lease) -> None:
+        """Delete every target generation the header does not name, then drop the journal record."""
+        head = self._headers.find_one({"_id": lease.memory}, {"gens": 1})
+        current = (head or {}).get("gens") or {}
+        for kind, gen in lease.targets:
+            if current.get(kind) != gen:
+                self._coll(kind).delete_many({"memory": lease.memory, "gen": gen})
+        self._staging.delete_one({"_id": lease.gen, "owner": lease.owner})
+
+    def _write(self, lease: _Lease, stage: Callable[[_Lease], None], commit: Callable[[], None]) -> None:
+        """Stage, renew, commit, settle; on failure settle what was staged and re-raise."""
+        try:
+            stage(lease)
+            self._renew(lease)
+            commit()
+        except Exception:
+            with contextlib.suppress(PyMongoError):  # else the journal record is left for recover()
+                self._settle(lease)
+            raise
+        self._settle(lease)
+
+    def recover(self, stale_after: float = STALE_AFTER, *, full: bool = False) -> int:
+        """Settle journal records idle for `stale_after` s (and with `full`, unjournaled strays).
+
+        Returns the number of journal records settled."""
+        settled = 0
+        cutoff = time.time() - stale_after
+        for rec in self._staging.find({"touched": {"$lte": cutoff}}):
+            owner = _new_gen()
+            claim = self._staging.update_one(
+                {"_id": rec["_id"], "owner": rec["owner"], "touched": rec["touched"]},
+                {"$set": {"owner": owner, "touched": time.time()}},
+            )
+            if claim.modified_count:
+                targets = [(t["kind"], t["gen"]) for t in rec["targets"]]
+                self._settle(_Lease(rec["_id"], rec["memory"], owner, targets))
+                settled += 1
+        if full:
+            self._sweep()
+        return settled
+
+    def _sweep(self) -> None:
+        """Delete (memory, gen) groups that no header names and no journal record covers.
+
+        Order matters: documents are listed before the journal is read, so any staging document
+        seen belongs to a journal record that still exists or to a write that has settled."""
+        groups = {kind: self._gen_groups(self._coll(kind)) for kind in GEN_KINDS}
+        journaled = {(t["kind"], t["gen"]) for rec in self._staging.find() for t in rec["targets"]}
+        current = {h["_id"]: h.get("gens") or {} for h in self._headers.find({}, {"gens": 1})}
+        for kind, pairs in groups.items():
+            for memory_id, gen in pairs:
+                if (kind, gen) not in journaled and current.get(memory_id, {}).get(kind) != gen:
+                    self._coll(kind).delete_many({"memory": memory_id, "gen": gen})
+
+    @staticmethod
+    def _gen_groups(coll: MongoCollection) -> list[tuple[str, str]]:
+        rows = coll.aggregate([{"$group": {"_id": {"memory": "$memory", "gen": "$gen"}}}])
+        return [(r["_id"]["memory"], r["_id"]["gen"]) for r in rows]
+
+    # ----------------------------------------------------------------- staging
+    def _insert_batched(self, lease: _Lease, coll: MongoCollection, docs: Iterable[dict[str, Any]]) -> None:
+        for batch in _batches(docs):
+            coll.insert_many(batch, ordered=False)
+            self._renew(lease)
+
+    def _stage_items(self, lease: _Lease, rows: Sequence[ItemRow]) -> None:
+        by_kind: dict[str, list[ItemRow]] = {}
+        for row in rows:
+            by_kind.setdefault(row.kind, []).append(row)
+        for kind, kind_rows in by_kind.items():
+            docs = (
+                {"memory": lease.memory, "gen": lease.gen, "seq": r.seq, "id": r.id, "type": r.type,
+                 "start": r.start, "end": r.end, "doc": r.doc}
+                for r in kind_rows
+            )
+            self._insert_batched(lease, self._coll(kind), docs)
+
+    def _stage_buckets(self, lease: _Lease, buckets: Sequence[series.Bucket]) -> None:
+        docs = ({"memory": lease.memory, "gen": lease.gen, **b.to_record()} for b in buckets)
+        self._insert_batched(lease, self._buckets, docs)
+
+    # -------------------------------------------------------------- primitives
+    def put_memory(self, memory: Memory, derived: Mapping[str, list[dict]], *, replace: bool = False) -> None:
+        _check_kinds(derived, DERIVED_KINDS)
+        old = self._headers.find_one({"_id": memory.id}, {"rev": 1, "gens": 1})
+        if old is not None and not replace:
+            raise MemoryExists(memory.id)
+        head, rows, buckets = split_memory(memory, derived)
+        gen = _new_gen()
+        old_gens = list((old or {}).get("gens", {}).items())
+        lease = self._open_lease(memory.id, gen, [(k, gen) for k in GEN_KINDS] + old_gens)
+        header = {"_id": memory.id, "rev": gen, "gens": dict.fromkeys(GEN_KINDS, gen), "head": head}
+
+        def stage(lease: _Lease) -> None:
+            self._stage_items(lease, rows)
+            self._stage_buckets(lease, buckets)
+
+        def commit() -> None:
+            if old is None:
+                try:
+                    self._headers.insert_one(header)
+                except DuplicateKeyError as e:
+                    raise MemoryExists(memory.id) from e
+            elif self._headers.replace_one({"_id": memory.id, "rev": old["rev"]}, header).matched_count == 0:
+                raise ConcurrentWrite(f"memory {memory.id!r} changed during the upload")
+
+        self._write(lease, stage, commit)
+
+    def replace_derived(self, memory_id: str, derived: Mapping[str, list[dict]]) -> None:
+        _check_kinds(derived, DERIVED_KINDS)
+        old = self._headers.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
+        if old is None:
+            raise MemoryNotFound(memory_id)
+        gen = _new_gen()
+        kinds = list(derived)
+        old_gens = [(k, old["gens"][k]) for k in kinds if k in old["gens"]]
+        lease = self._open_lease(memory_id, gen, [(k, gen) for k in kinds] + old_gens)
+        rows = [r for k in kinds for r in item_rows(k, derived[k])]
+        update: dict[str, Any] = {"rev": gen}
+        for k in kinds:
+            update[f"gens.{k}"] = gen
+            update[f"head.counts.{k}"] = len(derived[k])
+
+        def commit() -> None:
+            res = self._headers.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})
+            if res.matched_count == 0:
+                raise ConcurrentWrite(f"memory {memory_id!r} changed while its derived items were replaced")
+
+        self._write(lease, lambda lease: self._stage_items(lease, rows), commit)
+
+    def delete_memory(self, memory_id: str) -> bool:
+        old = self._headers.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
+        if old is None:
+            return False
+        lease = self._open_lease(memory_id, _new_gen(), list(old["gens"].items()))
+
+        def commit() -> None:
+            if self._headers.delete_one({"_id": memory_id, "rev": old["rev"]}).deleted_count == 0:
+                raise ConcurrentWrite(f"memory {memory_id!r} changed while it was deleted")
+
+        self._write(lease, lambda lease: None, commit)
+        return True
+
+    def header(self, memory_id: str) -> dict[str, Any] | None:
+        doc = self._headers.find_one({"_id": memory_id}, {"head": 1})
+        return None if doc is None else doc["head"]
+
+    def list_headers(self, flt: MemoryFilter, offset: int = 0, limit: int = 50) -> tuple[list[dict[str, Any]], int]:
+        query = _header_query(flt)
+        total = self._headers.count_documents(query)
+        if limit <= 0:
+            return [], total
+        cur = self._headers.find(query, {"head": 1}).sort([("head.start", 1), ("_id", 1)]).skip(offset).limit(limit)
+        return [d["head"] for d in cur], total
+
+    def items(
+        self,
+        memory_id: str,
+        kind: str,
+        *,
+        types: Collection[str] | None = None,
+        t_min: float | None = None,
+        t_max: float | None = None,
+        ids: Collection[str] | None = None,
+    ) -> list[dict[str, Any]]:
+        coll = self._coll(kind)
+        gen = self._current_gen(memory_id, kind)
+        if gen is None:
+            return []
+        query, hint = _items_query(memory_id, gen, types, t_min, t_max, ids)
+        docs = list(coll.find(query, {"seq": 1, "doc": 1}).hint(hint))
+        docs.sort(key=lambda d: d["seq"])
+        return [d["doc"] for d in docs]
+
+    def read_buckets(self, memory_id: str, refs: Sequence[tuple[str, int, int]]) -> list[series.Bucket]:
+        if not refs:
+            return []
+        gen = self._current_gen(memory_id, SERIES)
+        if gen is None:
+            return []
+        found: dict[tuple[str, int, int], series.Bucket] = {}
+        wanted = list(dict.fromkeys((k, int(s), int(i)) for k, s, i in refs))
+        for chunk in _chunks(wanted, REFS_PER_QUERY):
+            query = {"$or": _bucket_branches(memory_id, gen, chunk)}
+            for rec in self._buckets.find(query, {"_id": 0, "memory": 0, "gen": 0}).hint(_index_name(BUCKET_INDEX)):
+                b = series.Bucket.from_record(rec)
+                found[(b.kind, b.segment, b.index)] = b
+        return [found[r] for r in wanted if r in found]
+
+    def put_doc(self, collection: str, name: str, doc: dict[str, Any]) -> None:
+        key = {"collection": collection, "name": name}
+        try:
+            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+        except DuplicateKeyError:  # a concurrent upsert inserted first; now it is a plain replace
+            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+
+    def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
+        d = self._docs.find_one({"collection": collection, "name": name})
+        return None if d is None else d["doc"]
+
+    def list_docs(self, collection: str) -> list[str]:
+        return sorted(d["name"] for d in self._docs.find({"collection": collection}, {"name": 1}))
+
+    def close(self) -> None:
+        self._client.close()
+
+    # ----------------------------------------------------------------- helpers
+    def _current_gen(self, memory_id: str, kind: str) -> str | None:
+        head = self._headers.find_one({"_id": memory_id}, {f"gens.{kind}": 1})
+        return None if head is None else (head.get("gens") or {}).get(kind)
+
+
+def _check_kinds(derived: Mapping[str, Any], allowed: Collection[str]) -> None:
+    bad = [k for k in derived if k not in allowed]
+    if bad:
+        raise ValueError(f"not derived kinds: {bad}")
+
+
+def _header_query(flt: MemoryFilter) -> dict[str, Any]:
+    q: dict[str, Any] = {}
+    if flt.agent is not None:
+        q["head.agent"] = flt.agent
+    if flt.environment is not None:
+        q["head.environment"] = flt.environment
+    if flt.start_after is not None:
+        q["head.start"] = {"$gte": flt.start_after}
+    if flt.end_before is not None:
+        q["head.end"] = {"$lte": flt.end_before}
+    if flt.has_failures is not None:
+        q["head.counts.failures"] = {"$gt": 0} if flt.has_failures else {"$lte": 0}
+    return q
+
+
+def _items_query(
+    memory_id: str,
+    gen: str,
+    types: Collection[str] | None,
+    t_min: float | None,
+    t_max: float | None,
+    ids: Collection[str] | None,
+) -> tuple[dict[str, Any], str]:
+    """Filter + the index to hint: the most selective filter given picks the index."""
+    q: dict[str, Any] = {"memory": memory_id, "gen": gen}
+    hint = "seq"
+    if t_min is not None or t_max is not None:
+        start: dict[str, Any] = {"$ne": None}  # items without an interval never match a time filter
+        if t_max is not None:
+            start["$lte"] = t_max
+        q["start"] = start
+        if t_min is not None:
+            q["$or"] = [{"end": {"$gte": t_min}}, {"end": None}]  # open end = +inf
+        hint = "start"
+    if types is not None:
+        q["type"] = {"$in": list(types)}
+        hint = "type"
+    if ids is not None:
+        q["id"] = {"$in": list(ids)}
+        hint = "id"
+    return q, _index_name(ITEM_INDEXES[hint])
+
+
+def _bucket_branches(memory_id: str, gen: str, refs: Sequence[tuple[str, int, int]]) -> list[dict[str, Any]]:
+    """One `$or` branch per contiguous run of bucket indexes of one series: exact, bounded keys."""
+    by_series: dict[tuple[str, int], list[int]] = {}
+    for kind, segment, index in refs:
+        by_series.setdefault((kind, segment), []).append(index)
+    branches = []
+    for (kind, segment), indexes in by_series.items():
+        for lo, hi in _runs(sorted(indexes)):
+            index: Any = lo if lo == hi else {"$gte": lo, "$lte": hi}
+            branches.append({"memory": memory_id, "gen": gen, "kind": kind, "segment": segment, "index": index})
+    return branches
+
+
+def _runs(values: list[int]) -> Iterator[tuple[int, int]]:
+    """Sorted distinct ints -> inclusive (first, last) of each consecutive run."""
+    lo = prev = values[0]
+    for v in values[1:]:
+        if v != prev + 1:
+            yield lo, prev
+            lo = v
+        prev = v
+    yield lo, prev
+
+
+def _chunks(values: list[Any], n: int) -> Iterator[list[Any]]:
+    for i in range(0, len(values), n):
+        yield values[i : i + n]
+
+
+def _doc_size(doc: dict[str, Any]) -> int:
+    """Rough BSON size: the binary payload dominates bucket documents."""
+    return 256 + sum(len(v) for v in doc.values() if isinstance(v, bytes))
+
+
+def _batches(docs: Iterable[dict[str, Any]]) -> Iterator[list[dict[str, Any]]]:
+    batch: list[dict[str, Any]] = []
+    size = 0
+    for doc in docs:
+        batch.append(doc)
+        size += _doc_size(doc)
+        if size >= BATCH_BYTES or len(batch) >= BATCH_DOCS:
+            yield batch
+            batch, size = [], 0
+    if batch:
+        yield batch
