@@ -17,6 +17,7 @@ from service.limits import BodyLimit
 ROUTERS = (
     "service.routes.health",
     "service.routes.memories",
+    "service.routes.narrative",
 )
 
 

@@ -1,0 +1,1 @@
+"""Query engine: narrative selection, the JSON query language, SPARQL."""

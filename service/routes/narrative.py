@@ -1,0 +1,76 @@
+"""Narrative listings of one memory: events, situations, motions, activities, actions, failures."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+
+from memories.query.narrative import Selection, failures, page, select
+from service.deps import StoreDep, require_memory
+from service.problems import Problem
+
+router = APIRouter(tags=["narrative"])
+
+Offset = Annotated[int, Query(ge=0)]
+Limit = Annotated[int, Query(ge=1, le=10000)]
+
+
+def parse_window(value: str | None, name: str) -> tuple[float, float] | None:
+    """`a,b` -> (a, b), or a 422 problem pointing at the parameter."""
+    if value is None:
+        return None
+    try:
+        a, b = (float(x) for x in value.split(","))
+    except ValueError:
+        raise Problem(
+            422,
+            "Invalid interval",
+            f"{name} must be `start,end` in seconds",
+            errors=[{"pointer": f"/query/{name}", "detail": "expected two numbers a,b"}],
+        ) from None
+    if b < a:
+        raise Problem(
+            422,
+            "Invalid interval",
+            f"{name} ends before it starts",
+            errors=[{"pointer": f"/query/{name}", "detail": "end before start"}],
+        )
+    return a, b
+
+
+def _listing(what: str):
+    def handler(
+        memory_id: str,
+        store: StoreDep,
+        type: Annotated[str | None, Query(description="ontology class; subclasses match too")] = None,
+        object: Annotated[str | None, Query(description="object id or type")] = None,
+        status: str | None = None,
+        during: Annotated[str | None, Query(description="a,b: holds during (the item covers [a,b])")] = None,
+        occurs: Annotated[str | None, Query(description="a,b: occurs during (closed intersection)")] = None,
+        offset: Offset = 0,
+        limit: Limit = 100,
+    ) -> dict[str, Any]:
+        require_memory(store, memory_id)
+        sel = Selection(type, status, object, parse_window(during, "during"), parse_window(occurs, "occurs"))
+        return page(select(store, memory_id, what, sel), offset, limit)
+
+    handler.__name__ = f"list_{what}"
+    return handler
+
+
+for _what in ("events", "situations", "motions", "activities", "actions", "reasoning", "annotations"):
+    router.add_api_route(
+        f"/memories/{{memory_id}}/{_what}",
+        _listing(_what),
+        methods=["GET"],
+        summary=f"The memory's {_what}, filtered and paged",
+    )
+
+
+@router.get("/memories/{memory_id}/failures", summary="Failures of the memory's actions")
+def list_failures(
+    memory_id: str, store: StoreDep, type: str | None = None, offset: Offset = 0, limit: Limit = 100
+) -> dict[str, Any]:
+    require_memory(store, memory_id)
+    return page(failures(store, memory_id, type), offset, limit)
