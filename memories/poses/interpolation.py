@@ -1,0 +1,104 @@
+"""Pose at a time from a frame's samples: `step` (KnowRob's) or `linear` (lerp + slerp).
+
+`step` answers with the latest sample at or before t. `linear` interpolates between that sample
+and the next one: positions linearly, rotations by shortest-path slerp (as scipy's `Slerp`).
+After the last sample both hold the last pose (the caller reports how stale it is); before the
+first sample there is no answer, and callers check that before coming here. Samples are rows
+`x, y, z, qx, qy, qz, qw` (`memories.series.POSE_COLUMNS`). A bucket carries a copy of the next
+bucket's first sample, so interpolating across a bucket boundary reads one bucket only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from memories.poses import scalar
+from memories.series import Bucket
+
+MODES = ("linear", "step")
+
+
+def check_mode(mode: str) -> str:
+    if mode not in MODES:
+        raise ValueError(f"interpolation must be one of {', '.join(MODES)}, not {mode!r}")
+    return mode
+
+
+def latest_index(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Index of the latest sample at or before each time (0 for times before the first)."""
+    return np.maximum(np.searchsorted(t, times, side="right") - 1, 0)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Shortest-path slerp of row-wise quaternion pairs; `alpha` in [0, 1] per row."""
+    dot = np.einsum("ij,ij->i", q0, q1)
+    sign = np.where(dot < 0.0, -1.0, 1.0)
+    dot = np.abs(dot)
+    close = dot > scalar.SLERP_DOT_LIMIT
+    theta = np.arccos(np.minimum(dot, 1.0))
+    sin_theta = np.where(close, 1.0, np.sin(theta))
+    s0 = np.where(close, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / sin_theta)
+    s1 = np.where(close, alpha, np.sin(alpha * theta) / sin_theta) * sign
+    q = s0[:, None] * q0 + s1[:, None] * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def step(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    return values[latest_index(t, times)]
+
+
+def linear(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    i = latest_index(t, times)
+    j = np.minimum(i + 1, t.shape[0] - 1)
+    dt = t[j] - t[i]
+    alpha = np.clip(np.divide(times - t[i], dt, out=np.zeros_like(dt), where=dt > 0), 0.0, 1.0)
+    a, b = values[i], values[j]
+    position = a[:, :3] + (b[:, :3] - a[:, :3]) * alpha[:, None]
+    return np.hstack([position, slerp(a[:, 3:], b[:, 3:], alpha)])
+
+
+def sample(mode: str, t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Rows (m, 7) at `times` (all at or after t[0]) by the given mode."""
+    return step(t, values, times) if mode == "step" else linear(t, values, times)
+
+
+def bucket_track(buckets: Sequence[Bucket]) -> tuple[np.ndarray, np.ndarray]:
+    """Samples of some buckets of one series (any subset, any order), each followed by its copy
+    of the next bucket's first sample, as one (t, values) pair for `sample`.
+
+    A copied sample may repeat the first sample of the following bucket; `latest_index` then
+    picks the later copy, and no query time falls between a bucket's next sample and a bucket
+    that was left out (such a time would have selected that bucket), so the pairs are right.
+    """
+    ts, vs = [], []
+    for b in sorted(buckets, key=lambda b: b.index):
+        ts.append(b.t)
+        vs.append(b.values)
+        if b.next_t is not None:
+            ts.append(np.array([b.next_t]))
+            vs.append(b.next_values[None, :])
+    return np.concatenate(ts), np.vstack(vs)
+
+
+def sample_one(mode: str, bucket: Bucket, time: float) -> scalar.Pose1:
+    """One pose from one bucket (the one holding the latest sample at or before `time`)."""
+    t = bucket.t
+    i = int(np.searchsorted(t, time, side="right")) - 1
+    if i < 0:
+        i = 0
+    row = bucket.values[i].tolist()
+    if mode == "step":
+        return (row[0], row[1], row[2]), (row[3], row[4], row[5], row[6])
+    if i + 1 < t.shape[0]:
+        t1, nxt = float(t[i + 1]), bucket.values[i + 1].tolist()
+    elif bucket.next_t is not None:
+        t1, nxt = bucket.next_t, bucket.next_values.tolist()
+    else:
+        return (row[0], row[1], row[2]), (row[3], row[4], row[5], row[6])
+    t0 = float(t[i])
+    alpha = min(max((time - t0) / (t1 - t0), 0.0), 1.0)
+    p = scalar.lerp((row[0], row[1], row[2]), (nxt[0], nxt[1], nxt[2]), alpha)
+    q = scalar.slerp((row[3], row[4], row[5], row[6]), (nxt[3], nxt[4], nxt[5], nxt[6]), alpha)
+    return p, q

@@ -1,0 +1,283 @@
+"""Pose lookups of one stored memory: `pose` (one time), `poses` (many), `trajectory`, `frames`.
+
+A lookup resolves the chain of series in force at t from the frame tree (index only), picks for
+each level the one bucket holding the latest sample at or before t, fetches all of them that the
+LRU does not hold in ONE `read_buckets` call, samples each level and composes the chain. Chains
+are memoised per tree epoch, so a warm single lookup is a few bisects, one dict lookup per level
+and float arithmetic.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from memories.poses import scalar, transforms
+from memories.poses.cache import BucketCache, Ref
+from memories.poses.errors import PoseError, PoseUnknown
+from memories.poses.interpolation import bucket_track, check_mode, sample, sample_one
+from memories.poses.tf_tree import Chain, FrameTree
+from memories.series import Bucket, SeriesInfo
+from memories.store.base import Store
+
+CHAIN_MEMO_LIMIT = 4096
+
+
+@dataclass(frozen=True)
+class PoseAnswer:
+    """Pose of `frame` in `relative_to` at `time`; `stale_for` > 0 when some level of the chain had
+    no sample at or after `time` (seconds since that level's last sample, max over the chain)."""
+
+    frame: str
+    relative_to: str
+    time: float
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    stale_for: float
+    interpolation: str = "linear"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "frame": self.frame,
+            "relative_to": self.relative_to,
+            "time": self.time,
+            "position": list(self.position),
+            "orientation": list(self.orientation),
+            "stale_for": self.stale_for,
+            "interpolation": self.interpolation,
+        }
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Poses of `frame` in `relative_to` at times `t` (n,), with per-time `stale_for` (n,)."""
+
+    frame: str
+    relative_to: str
+    interpolation: str
+    t: np.ndarray
+    position: np.ndarray  # (n, 3)
+    orientation: np.ndarray  # (n, 4)
+    stale_for: np.ndarray  # (n,)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "frame": self.frame,
+            "relative_to": self.relative_to,
+            "interpolation": self.interpolation,
+            "t": self.t.tolist(),
+            "position": self.position.tolist(),
+            "orientation": self.orientation.tolist(),
+            "stale_for": self.stale_for.tolist(),
+        }
+
+
+def _ref(info: SeriesInfo, t: float) -> Ref:
+    return ("pose", info.segment, bisect_right(info.bucket_t_first, t) - 1)
+
+
+def _compose_top_down(levels: Sequence[scalar.Pose1]) -> scalar.Pose1:
+    """Pose of the lowest level's frame in the topmost level's parent (levels child first)."""
+    acc = scalar.IDENTITY
+    for p in reversed(levels):
+        acc = scalar.compose(acc, p)
+    return acc
+
+
+def _stale(levels: Sequence[SeriesInfo], t: float) -> float:
+    return max([0.0, *(t - i.t_last for i in levels)])
+
+
+class PoseService:
+    """Pose queries over one memory of a store; build a new one after the memory is replaced."""
+
+    def __init__(self, store: Store, memory_id: str, cache_buckets: int = 1024):
+        self.store = store
+        self.memory_id = memory_id
+        self.tree = FrameTree(store.series_index(memory_id, "pose"))
+        self.cache = BucketCache(cache_buckets)
+        self._chains: dict[tuple[str, str | None, int], Chain] = {}
+
+    # ------------------------------------------------------------------ plumbing
+    def _fetch(self, refs: list[Ref]) -> list[Bucket]:
+        return self.store.read_buckets(self.memory_id, refs)
+
+    def chain(self, frame: str, relative_to: str | None, t: float) -> Chain:
+        """The chain in force at t, memoised per tree epoch (refusals are not memoised)."""
+        key = (frame, relative_to, self.tree.epoch(t))
+        chain = self._chains.get(key)
+        if chain is None:
+            chain = self.tree.chain(frame, relative_to, t)
+            if len(self._chains) >= CHAIN_MEMO_LIMIT:
+                self._chains.clear()
+            self._chains[key] = chain
+        return chain
+
+    # ------------------------------------------------------------------ queries
+    def frames(self) -> list[dict[str, Any]]:
+        return self.tree.listing()
+
+    def pose(
+        self, frame: str, t: float, relative_to: str | None = None, interpolation: str = "linear"
+    ) -> PoseAnswer:
+        """Pose of `frame` in `relative_to` (default: its root at t) at t; raises a `PoseError`."""
+        mode = check_mode(interpolation)
+        t = float(t)
+        chain = self.chain(frame, relative_to, t)
+        levels = chain.levels
+        refs = [_ref(i, t) for i in levels]
+        buckets = self.cache.get_many(refs, self._fetch)
+        sampled = [sample_one(mode, buckets[r], t) for r in refs]
+        up = _compose_top_down(sampled[: len(chain.up)])
+        if chain.down:
+            up = scalar.compose(scalar.invert(_compose_top_down(sampled[len(chain.up) :])), up)
+        return PoseAnswer(frame, chain.relative_to, t, up[0], up[1], _stale(levels, t), mode)
+
+    def poses(
+        self, frame: str, times: np.ndarray | Sequence[float], relative_to: str | None = None,
+        interpolation: str = "linear",
+    ) -> Trajectory:
+        """Vectorised `pose` at many times (any order); raises if any time has no answer."""
+        mode = check_mode(interpolation)
+        times = np.asarray(times, dtype=np.float64).ravel()
+        if times.size == 0:
+            raise ValueError("no times given")
+        order = np.argsort(times, kind="stable")
+        ts = times[order]
+        if relative_to is None:
+            relative_to = self.chain(frame, None, float(ts[0])).relative_to
+        groups = self._epoch_groups(frame, relative_to, ts)
+        refs = [r for chain, sl in groups for info in chain.levels for r in _level_refs(info, ts[sl])]
+        buckets = self.cache.get_many(refs, self._fetch)
+        position = np.empty((ts.size, 3))
+        orientation = np.empty((ts.size, 4))
+        stale = np.zeros(ts.size)
+        for chain, sl in groups:
+            p, q, s = _evaluate(chain, ts[sl], mode, buckets)
+            position[sl], orientation[sl], stale[sl] = p, q, s
+        out_p, out_q, out_s = (np.empty_like(a) for a in (position, orientation, stale))
+        out_p[order], out_q[order], out_s[order] = position, orientation, stale
+        return Trajectory(frame, relative_to, mode, times, out_p, out_q, out_s)
+
+    def trajectory(
+        self, frame: str, relative_to: str | None = None, start: float | None = None, end: float | None = None,
+        rate: float | None = None, interpolation: str = "linear",
+    ) -> Trajectory:
+        """Poses between `start` and `end` (closed; default: the frame's whole span) at every
+        sample time of any level of the chain, or every 1/`rate` s from `start`. Times at which
+        the chain is not yet known are left out; PoseUnknown if that leaves none."""
+        series = self.tree.series(frame)
+        if start is None:
+            start = series[0].t_first if series else self._span()[0]
+        if end is None:
+            end = max(i.t_last for i in series) if series else self._span()[1]
+        if end < start:
+            raise ValueError(f"end ({end}) is before start ({start})")
+        if rate is not None:
+            if rate <= 0:
+                raise ValueError("rate must be positive")
+            times = start + np.arange(int(np.floor((end - start) * rate + 1e-9)) + 1) / rate
+        else:
+            times = self._sample_times(frame, relative_to, start, end)
+        known = self._known(frame, relative_to, times)
+        if not known.any():
+            if times.size:
+                self.chain(frame, relative_to, float(times[0]))  # raises the reason
+            first = self.tree.first_time(frame)
+            raise PoseUnknown(frame, first if first is not None else start, start)
+        return self.poses(frame, times[known], relative_to, interpolation)
+
+    # ------------------------------------------------------------------ helpers
+    def _span(self) -> tuple[float, float]:
+        infos = [i for f in self.tree.names for i in self.tree.series(f)]
+        if not infos:
+            raise PoseError("the memory has no pose samples")
+        return min(i.t_first for i in infos), max(i.t_last for i in infos)
+
+    def _epoch_groups(self, frame: str, relative_to: str, ts: np.ndarray) -> list[tuple[Chain, slice]]:
+        """Sorted times cut where the tree may change, with the chain in force in each piece."""
+        epochs = np.searchsorted(self.tree.change_times, ts, side="right")
+        cuts = np.flatnonzero(np.diff(epochs)) + 1
+        bounds = [0, *cuts.tolist(), ts.size]
+        return [
+            (self.chain(frame, relative_to, float(ts[a])), slice(a, b))
+            for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+
+    def _known(self, frame: str, relative_to: str | None, times: np.ndarray) -> np.ndarray:
+        """Mask of the times at which the chain can be resolved."""
+        mask = np.zeros(times.size, dtype=bool)
+        if times.size == 0:
+            return mask
+        epochs = np.searchsorted(self.tree.change_times, times, side="right")
+        for e in np.unique(epochs):
+            sel = epochs == e
+            try:
+                self.chain(frame, relative_to, float(times[sel][0]))
+            except PoseError:
+                continue
+            mask |= sel
+        return mask
+
+    def _sample_times(self, frame: str, relative_to: str | None, start: float, end: float) -> np.ndarray:
+        """Union of the sample times in [start, end] of every series of every chain in force."""
+        probes = [start, *(c for c in self.tree.change_times if start < c <= end)]
+        pieces: list[tuple[Chain, float, float]] = []
+        bounds = [*probes[1:], np.nextafter(end, np.inf)]
+        for a, b in zip(probes, bounds, strict=True):
+            try:
+                pieces.append((self.chain(frame, relative_to, a), a, b))
+            except PoseError:
+                continue
+        refs = [
+            ("pose", info.segment, k)
+            for chain, a, b in pieces
+            for info in chain.levels
+            for k in range(max(bisect_right(info.bucket_t_first, a) - 1, 0), bisect_right(info.bucket_t_first, b))
+        ]
+        buckets = self.cache.get_many(refs, self._fetch)
+        out = [np.array([start])] if not pieces else []
+        for chain, a, b in pieces:
+            for info in chain.levels:
+                ks = range(max(bisect_right(info.bucket_t_first, a) - 1, 0), bisect_right(info.bucket_t_first, b))
+                for k in ks:
+                    t = buckets[("pose", info.segment, k)].t
+                    out.append(t[(t >= a) & (t < b)])
+        return np.unique(np.concatenate(out)) if out else np.array([start])
+
+
+def _level_refs(info: SeriesInfo, ts: np.ndarray) -> list[Ref]:
+    idx = np.searchsorted(info.bucket_t_first, ts, side="right") - 1
+    return [("pose", info.segment, int(k)) for k in np.unique(idx)]
+
+
+def _sample_level(info: SeriesInfo, ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]) -> transforms.Pose:
+    t, values = bucket_track([buckets[r] for r in _level_refs(info, ts)])
+    rows = sample(mode, t, values, ts)
+    return rows[:, :3], rows[:, 3:]
+
+
+def _compose_levels(infos: Sequence[SeriesInfo], ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]):
+    acc = transforms.identity(ts.size)
+    for info in reversed(infos):
+        acc = transforms.compose(acc, _sample_level(info, ts, mode, buckets))
+    return acc
+
+
+def _evaluate(
+    chain: Chain, ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    up = _compose_levels(chain.up, ts, mode, buckets)
+    if chain.down:
+        up = transforms.between(_compose_levels(chain.down, ts, mode, buckets), up)
+    stale = np.zeros(ts.size)
+    for info in chain.levels:
+        stale = np.maximum(stale, ts - info.t_last)
+    return up[0], up[1], stale
