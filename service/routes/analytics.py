@@ -1,0 +1,78 @@
+"""Analytics: action × error and action × reasoning matrices, summaries, timelines.
+
+`memory` selects memories: repeat it (`?memory=a&memory=b`) or give a comma list
+(`?memory=a,b`); omitted means every stored memory. Definitions are in `memories.analytics`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+
+from memories import analytics
+from memories.store.base import Store
+from service.deps import StoreDep, require_memory
+
+router = APIRouter(prefix="/analytics", tags=["analytics"])
+
+MemoryParam = Annotated[
+    list[str] | None,
+    Query(description="memory id; repeat it or give a comma list; omitted = all memories"),
+]
+
+
+def selected(store: Store, memory: list[str] | None) -> list[str]:
+    """The memory ids a request names (404 problem for an unknown one), or all of them."""
+    ids = [m.strip() for value in memory or () for m in value.split(",") if m.strip()]
+    if not ids:
+        return store.memory_ids()
+    for mid in dict.fromkeys(ids):
+        require_memory(store, mid)
+    return list(dict.fromkeys(ids))
+
+
+@router.get("/errors", summary="Action type × failure type co-occurrence counts")
+def errors(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
+    ids = selected(store, memory)
+    out = analytics.error_matrix(analytics.load_items(store, ids, "actions")).as_dict()
+    return {**out, "memories": ids}
+
+
+@router.get("/errors/cell", summary="The failures behind one cell (or row/column) of the error matrix")
+def error_cell(
+    store: StoreDep, memory: MemoryParam = None, action_type: str | None = None, failure_type: str | None = None
+) -> dict[str, Any]:
+    ids = selected(store, memory)
+    rows = analytics.failures_in_cell(analytics.load_items(store, ids, "actions"), action_type, failure_type)
+    return {"action_type": action_type, "failure_type": failure_type, "items": rows, "total": len(rows)}
+
+
+@router.get("/reasoning", summary="Action type × reasoning-task type counts")
+def reasoning(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
+    ids = selected(store, memory)
+    out = analytics.reasoning_matrix(
+        analytics.load_items(store, ids, "actions"),
+        analytics.load_items(store, ids, "reasoning"),
+        analytics.memory_spans(store, ids),
+    )
+    return {**out, "memories": ids}
+
+
+@router.get("/summary", summary="Reasoning tasks vs actions: counts and time")
+def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
+    ids = selected(store, memory)
+    return analytics.summary(
+        analytics.load_items(store, ids, "actions"),
+        analytics.load_items(store, ids, "reasoning"),
+        analytics.memory_spans(store, ids),
+    )
+
+
+@router.get("/memories/{memory_id}/timeline", summary="One memory's intervals by kind, trimmed for drawing")
+def timeline(memory_id: str, store: StoreDep) -> dict[str, Any]:
+    head = require_memory(store, memory_id)
+    return {
+        "memory": {k: head.get(k) for k in ("id", "name", "agent", "environment", "start", "end", "time_origin")},
+        **analytics.timeline(store, memory_id),
+    }
