@@ -1,0 +1,92 @@
+"""The `robomemory` command line, and `serve --samples` answering /health as `make run` does."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+from typer.testing import CliRunner
+
+from service.cli import SAMPLES, app
+from tests.factories import memory_doc
+
+runner = CliRunner()
+BIN = Path(sys.executable).parent
+
+
+def write(tmp_path: Path, name: str, doc: dict) -> Path:
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_validate_reports_pointers(tmp_path):
+    good = write(tmp_path, "good.json", memory_doc())
+    assert runner.invoke(app, ["validate", str(good)]).exit_code == 0
+    doc = memory_doc()
+    doc["actions"][2]["end"] = 1.0
+    bad = write(tmp_path, "bad.json", doc)
+    result = runner.invoke(app, ["validate", str(bad)])
+    assert result.exit_code == 1
+    assert "/actions/2/end" in result.output
+
+
+def test_load_list_export_round_trip(tmp_path):
+    store = str(tmp_path / "store")
+    path = write(tmp_path, "m.json", memory_doc("cli-1"))
+    result = runner.invoke(app, ["load", str(path), "--store", store])
+    assert result.exit_code == 0, result.output
+    listing = runner.invoke(app, ["list", "--store", store])
+    assert "cli-1" in listing.output
+    exported = runner.invoke(app, ["export", "cli-1", "--store", store])
+    assert exported.exit_code == 0
+    assert json.loads(exported.stdout)["memory"]["id"] == "cli-1"
+    again = runner.invoke(app, ["load", str(path), "--store", store])
+    assert again.exit_code == 1  # stored already, no --replace
+    assert runner.invoke(app, ["load", str(path), "--store", store, "--replace"]).exit_code == 0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_with_samples_answers_health(tmp_path):
+    samples = sorted(SAMPLES.glob("*.json"))
+    if not samples:
+        pytest.skip("no sample memories in memories/samples/")
+    port = free_port()
+    env = {**os.environ, "ROBOMEMORY_DATA": str(tmp_path / "var"), "LOG_LEVEL": "warning"}
+    proc = subprocess.Popen(
+        [str(BIN / "robomemory"), "serve", "--samples", "--port", str(port)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        health = None
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                health = httpx.get(f"http://127.0.0.1:{port}/health", timeout=1).json()
+                break
+            except httpx.HTTPError:
+                time.sleep(0.25)
+        assert health is not None, proc.stdout.read().decode() if proc.poll() is not None else "no answer in 60 s"
+        assert health["status"] == "ok" and health["store"] == "sqlite"
+        listed = httpx.get(f"http://127.0.0.1:{port}/memories").json()
+        assert listed["total"] == len(samples)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
