@@ -107,8 +107,11 @@ class MongoStore(Store):
 
     name = "mongodb"
 
-    def __init__(self, url: str, *, stale_after: float = STALE_AFTER, full_recovery: bool = False) -> None:
-        self._client: pymongo.MongoClient = pymongo.MongoClient(url)
+    def __init__(
+        self, url: str, *, stale_after: float = STALE_AFTER, full_recovery: bool = False, **client_options: Any
+    ) -> None:
+        """Connect, create indexes, settle dead writes; `client_options` go to `MongoClient`."""
+        self._client: pymongo.MongoClient = pymongo.MongoClient(url, **client_options)
         self._db = self._client.get_default_database("robomemory")
         self._headers = self._db["memories"]
         self._buckets = self._db["buckets"]

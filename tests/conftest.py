@@ -1,0 +1,125 @@
+"""Shared fixtures: a SecantusDB wire-protocol server, the shared data directory, a temp store."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from memories.store import open_store
+from memories.store.base import Store
+
+SECANTUS_READY_SECONDS = 20.0
+
+
+@dataclass(frozen=True)
+class MongoServer:
+    """A running MongoDB-protocol server; `url(db)` names a database on it."""
+
+    base: str  # mongodb://host:port (no path, no options)
+    options: str = ""  # "?..." query string kept from a given URI
+
+    def url(self, database: str) -> str:
+        return f"{self.base}/{database}{self.options}"
+
+
+def fresh_database_name(prefix: str = "rmtest") -> str:
+    return f"{prefix}_{uuid.uuid4().hex[:12]}"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def split_mongo_uri(uri: str) -> MongoServer:
+    """`mongodb://h:p/db?opts` -> base `mongodb://h:p` and `?opts`, so tests can pick the db."""
+    scheme, _, rest = uri.partition("://")
+    rest, q, opts = rest.partition("?")
+    hosts = rest.split("/", 1)[0]
+    return MongoServer(f"{scheme}://{hosts}", f"?{opts}" if q else "")
+
+
+def wait_for_ping(url: str, proc: subprocess.Popen | None, seconds: float) -> None:
+    """Poll `ping` until the server answers; fail early if the process died."""
+    import pymongo
+
+    deadline = time.monotonic() + seconds
+    while True:
+        if proc is not None and proc.poll() is not None:
+            raise RuntimeError(f"secantusd-py exited with code {proc.returncode}")
+        client: pymongo.MongoClient = pymongo.MongoClient(url, serverSelectionTimeoutMS=300, connectTimeoutMS=300)
+        try:
+            client.admin.command("ping")
+            return
+        except pymongo.errors.PyMongoError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+        finally:
+            client.close()
+
+
+def stop_process(proc: subprocess.Popen, grace: float = 5.0) -> None:
+    """SIGTERM the process we started, SIGKILL it if it does not exit within `grace` seconds."""
+    if proc.poll() is not None:
+        return
+    os.kill(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(grace)
+    except subprocess.TimeoutExpired:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(grace)
+
+
+def secantus_command(port: int, storage: Path, config: Path) -> list[str]:
+    """`--config` on an empty file keeps the server from picking up a stray secantusd.toml."""
+    exe = Path(sys.executable).with_name("secantusd-py")
+    return [str(exe), "--config", str(config), "--host", "127.0.0.1", "--port", str(port),
+            "--storage-path", str(storage), "--standalone", "--log-level", "WARNING"]
+
+
+@pytest.fixture(scope="session")
+def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoServer]:
+    """A SecantusDB server (test-only stand-in for mongod) on a free loopback port."""
+    if not Path(sys.executable).with_name("secantusd-py").exists():
+        pytest.skip("secantusd-py not installed (pip install SecantusDB, a dev dependency)")
+    root = tmp_path_factory.mktemp("secantus")
+    config = root / "secantusd.toml"
+    config.write_text("")
+    port = free_port()
+    log = (root / "server.log").open("wb")
+    proc = subprocess.Popen(secantus_command(port, root / "data", config), stdout=log, stderr=subprocess.STDOUT)
+    server = MongoServer(f"mongodb://127.0.0.1:{port}")
+    try:
+        wait_for_ping(server.url("admin"), proc, SECANTUS_READY_SECONDS)
+        yield server
+    finally:
+        stop_process(proc)
+        log.close()
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """Data shared between checkouts (large samples, recordings), beside the repository."""
+    return Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture()
+def tmp_store(tmp_path: Path) -> Iterator[Store]:
+    """An embedded store in a fresh temporary directory."""
+    store = open_store(str(tmp_path / "store"))
+    try:
+        yield store
+    finally:
+        store.close()
