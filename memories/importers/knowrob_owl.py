@@ -1,0 +1,499 @@
+"""Legacy KnowRob/openEASE OWL episodic memories (RDF/XML) -> v1 document.
+
+Read with rdflib, so the lowercase `owl:namedIndividual` element of CRAM logs is just one
+more typed node (its `rdf:type owl:namedIndividual` is ignored like `owl:NamedIndividual`).
+Every individual is sorted into one role by a table of tests (`ROLES`, first match wins):
+
+* time points (`knowrob:TimePoint`, or named `timepoint_<seconds>`): the time is the number
+  in the name, else a `knowrob:time`-like literal; > 1e8 means unix seconds.
+* the experiment (`knowrob:RobotExperiment` or anything with `experimentName`): header.
+* designators (`*Designator` types) and camera images: referenced from actions' `params`;
+  a designator an object points to (`knowrob:designator`) stands for that object.
+* failures (objects of `eventFailure`): `{id, type, time, label, handler, handlers}` on the
+  failing action; `handler` is the nearest catching ancestor (`caughtFailure`).
+* touching situations (two `inContact` objects): a ContactEvent at the start and a
+  LeavingContactEvent at the end; a contact still held when recording stopped (its end is the
+  episode's end) gets no leaving event.
+* fluid flows (`FluidFlow-Translation`, …): a FluidFlowEvent at start and end; the fluid /
+  source / target from the usual KnowRob properties when given, else the fluid is the
+  memory's Fluid object whose contact starts nearest in time (marked `inferred`).
+* human labels (`GraspingSomething`, …): annotations only, never parser input.
+* everything else with a start time: an action (`subAction` tree, `taskContext` -> task,
+  `goalContext` -> goal, `taskSuccess`/failures -> status, object-valued properties ->
+  participants or params, literals -> params).
+* objects: individuals referenced as participants or typed with a physical-object class;
+  type = their rdf:type local name; supporting_surface / container from the ontology.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter, defaultdict
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import rdflib
+from rdflib.namespace import OWL, RDF
+
+from memories.validation import InvalidMemory, Problem
+from ontology.loader import is_a, local_name
+
+FORMAT = "robomemory/1"
+SOURCE = "knowrob-owl"
+
+KNOWROB_PREFIXES = ("http://knowrob.org/kb/",)
+IGNORED_TYPES = {OWL.NamedIndividual, OWL.Thing, rdflib.URIRef(str(OWL) + "namedIndividual")}
+
+#: classes whose individuals are human labels kept as annotations.
+ANNOTATION_CLASSES = frozenset(
+    {"GraspingSomething", "Reaching", "Grasping", "PuttingSomethingSomewhere", "Flipping"}
+)
+#: classes whose individuals are fluid-flow situations (-> FluidFlowEvent at start and end).
+FLOW_CLASSES = frozenset({"FluidFlow-Translation", "FluidFlowTranslation", "Pouring-Fluid"})
+#: classes whose individuals carry the experiment header.
+EXPERIMENT_CLASSES = frozenset({"RobotExperiment", "Experiment"})
+#: classes whose individuals carry no narrative and are dropped.
+SKIPPED_CLASSES = frozenset({"AnnotationInformation", "TimePoint"})
+
+#: property local names with a fixed meaning (not participants / params).
+STRUCTURE = frozenset(
+    {
+        "startTime", "endTime", "subAction", "nextAction", "previousAction", "eventFailure",
+        "caughtFailure", "taskContext", "goalContext", "taskSuccess", "inContact",
+        "experiment", "experimentName", "timeStart", "timeEnd", "label", "type",
+    }
+)
+FLUID_PROPS = ("fluid", "stuffTransported", "objectActedOn", "objectOfStateChange")
+SOURCE_PROPS = ("fromLocation", "source", "sourceContainer")
+TARGET_PROPS = ("toLocation", "target", "targetLocation")
+TIME_LITERALS = ("time", "timepoint", "equationTime")
+
+_TIMEPOINT = re.compile(r"timepoint_(-?\d+(?:\.\d+)?)$", re.IGNORECASE)
+
+
+class _Graph:
+    """An rdflib graph with the per-individual lookups the importer needs, by local name."""
+
+    def __init__(self, g: rdflib.Graph):
+        self.g = g
+        self.props: dict[rdflib.term.Node, dict[str, list[rdflib.term.Node]]] = defaultdict(
+            lambda: defaultdict(list)
+        )
+        self.types: dict[rdflib.term.Node, list[str]] = defaultdict(list)
+        for s, p, o in g:
+            if p == RDF.type:
+                if o not in IGNORED_TYPES and not str(o).startswith(str(OWL)):
+                    self.types[s].append(local_name(o))
+                elif str(o).lower() == str(OWL.NamedIndividual).lower():
+                    self.types.setdefault(s, [])
+                continue
+            self.props[s][local_name(p)].append(o)
+        self.individuals = [s for s in self.types if isinstance(s, rdflib.URIRef)]
+
+    def one(self, s, prop: str):
+        vals = self.props.get(s, {}).get(prop)
+        return vals[0] if vals else None
+
+    def all(self, s, prop: str) -> list:
+        return list(self.props.get(s, {}).get(prop, ()))
+
+    def has_type(self, s, names: frozenset[str]) -> bool:
+        return any(t in names for t in self.types.get(s, ()))
+
+
+def _id(node) -> str:
+    return local_name(node)
+
+
+def _literal(node) -> Any:
+    if isinstance(node, rdflib.Literal):
+        v = node.toPython()
+        return v if isinstance(v, bool | int | float | str) else str(v)
+    return _id(node)
+
+
+# --------------------------------------------------------------------------- roles
+
+
+def _time_of(G: _Graph, tp) -> float | None:
+    m = _TIMEPOINT.search(str(tp))
+    if m:
+        return float(m.group(1))
+    for prop in TIME_LITERALS:
+        v = G.one(tp, prop)
+        if isinstance(v, rdflib.Literal):
+            try:
+                return float(v.toPython())
+            except (TypeError, ValueError):
+                continue
+    return None
+
+
+def _is_timepoint(G: _Graph, s) -> bool:
+    return G.has_type(s, frozenset({"TimePoint"})) or bool(_TIMEPOINT.search(str(s)))
+
+
+def _is_designator(G: _Graph, s) -> bool:
+    return any(t.endswith("Designator") for t in G.types.get(s, ()))
+
+
+ROLES: list[tuple[str, Callable[[_Graph, Any, set], bool]]] = [
+    ("timepoint", lambda G, s, f: _is_timepoint(G, s)),
+    ("experiment", lambda G, s, f: G.has_type(s, EXPERIMENT_CLASSES) or bool(G.all(s, "experimentName"))),
+    ("skipped", lambda G, s, f: G.has_type(s, SKIPPED_CLASSES)),
+    ("designator", lambda G, s, f: _is_designator(G, s)),
+    ("failure", lambda G, s, f: s in f),
+    ("contact", lambda G, s, f: len(G.all(s, "inContact")) >= 2),
+    ("flow", lambda G, s, f: G.has_type(s, FLOW_CLASSES)),
+    ("annotation", lambda G, s, f: G.has_type(s, ANNOTATION_CLASSES)),
+    ("action", lambda G, s, f: G.one(s, "startTime") is not None),
+    ("other", lambda G, s, f: True),
+]
+
+
+def classify(G: _Graph) -> dict[str, list]:
+    """Individuals by role (first matching test in `ROLES`)."""
+    failures = {o for s in G.individuals for o in G.all(s, "eventFailure")}
+    out: dict[str, list] = defaultdict(list)
+    for s in G.individuals:
+        for role, test in ROLES:
+            if test(G, s, failures):
+                out[role].append(s)
+                break
+    return out
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+class _Ctx:
+    def __init__(self, G: _Graph, roles: dict[str, list]):
+        self.G = G
+        self.roles = roles
+        self.time = {tp: _time_of(G, tp) for tp in roles["timepoint"]}
+        self.designator_owner: dict[Any, Any] = {}
+        for s in roles["other"]:
+            for d in G.all(s, "designator"):
+                self.designator_owner.setdefault(d, s)
+        self.action_set = set(roles["action"])
+        self.objects: dict[Any, dict[str, Any]] = {}
+
+    def t(self, s, prop: str) -> float | None:
+        tp = self.G.one(s, prop)
+        if tp is None:
+            return None
+        if isinstance(tp, rdflib.Literal):
+            return float(tp.toPython())
+        return self.time.get(tp, _time_of(self.G, tp))
+
+    def object_id(self, node) -> str | None:
+        """Object id for a referenced node (a designator stands for its owner), else None."""
+        node = self.designator_owner.get(node, node)
+        if node in self.objects:
+            return self.objects[node]["id"]
+        G = self.G
+        if node in self.action_set or _is_timepoint(G, node) or _is_designator(G, node):
+            return None
+        if node not in G.types or node in G.props and G.one(node, "startTime") is not None:
+            return None
+        types = G.types.get(node) or []
+        if any(t in ("CameraImage",) for t in types):
+            return None
+        self.objects[node] = _object(node, types)
+        return self.objects[node]["id"]
+
+
+def _main_type(types: list[str]) -> str:
+    known = [t for t in types if is_a(t, "PhysicalObject")]
+    return (known or types or ["PhysicalObject"])[0]
+
+
+def _object(node, types: list[str]) -> dict[str, Any]:
+    t = _main_type(types)
+    obj: dict[str, Any] = {"id": _id(node), "type": t, "iri": str(node)}
+    if is_a(t, "SupportingSurface"):
+        obj["supporting_surface"] = True
+    if is_a(t, "Container"):
+        obj["container"] = True
+    return obj
+
+
+def _first_type(G: _Graph, s) -> str:
+    types = G.types.get(s) or []
+    return types[0] if types else "Action"
+
+
+def _status(G: _Graph, s, end: float | None) -> str:
+    ok = G.one(s, "taskSuccess")
+    if isinstance(ok, rdflib.Literal):
+        return "succeeded" if bool(ok.toPython()) else "failed"
+    if G.all(s, "eventFailure"):
+        return "failed"
+    return "succeeded" if end is not None else "active"
+
+
+def _participants_and_params(ctx: _Ctx, s) -> tuple[list[dict], dict[str, Any]]:
+    G = ctx.G
+    parts: list[dict] = []
+    params: dict[str, list] = defaultdict(list)
+    for prop, values in G.props.get(s, {}).items():
+        if prop in STRUCTURE:
+            continue
+        for v in values:
+            if isinstance(v, rdflib.Literal):
+                params[prop].append(_literal(v))
+                continue
+            oid = ctx.object_id(v)
+            if oid is not None:
+                if not any(p["object"] == oid and p.get("role") == prop for p in parts):
+                    parts.append({"object": oid, "role": prop})
+            else:
+                params[prop].append(_id(v))
+    return parts, {k: v[0] if len(v) == 1 else v for k, v in params.items()}
+
+
+def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
+    G = ctx.G
+    parent: dict[Any, Any] = {}
+    for s in ctx.roles["action"] + ctx.roles["experiment"]:
+        for child in G.all(s, "subAction"):
+            if child in ctx.action_set and s in ctx.action_set:
+                parent.setdefault(child, s)
+    catchers: dict[Any, list] = defaultdict(list)
+    for s in ctx.roles["action"]:
+        for f in G.all(s, "caughtFailure"):
+            catchers[f].append(s)
+
+    def ancestors(a):
+        while a in parent:
+            a = parent[a]
+            yield a
+
+    counts: Counter = Counter()
+    out = []
+    for s in ctx.roles["action"]:
+        start, end = ctx.t(s, "startTime"), ctx.t(s, "endTime")
+        parts, params = _participants_and_params(ctx, s)
+        failures = []
+        for f in G.all(s, "eventFailure"):
+            ftype = _first_type(G, f)
+            counts[ftype] += 1
+            handlers = catchers.get(f, [])
+            anc = list(ancestors(s))
+            nearest = next((a for a in anc if a in handlers), None)
+            if nearest is None and handlers:
+                nearest = min(handlers, key=lambda h: ctx.t(h, "startTime") or 0.0)
+            label = G.one(f, "label")
+            failure = {
+                "id": _id(f),
+                "type": ftype,
+                "time": ctx.t(f, "startTime") if ctx.t(f, "startTime") is not None else end or start,
+                "handler": _id(nearest) if nearest is not None else None,
+                "handlers": [_id(h) for h in handlers],
+            }
+            if label is not None:
+                failure["label"] = str(label)
+            failures.append(failure)
+        action = {
+            "id": _id(s),
+            "type": _first_type(G, s),
+            "start": start,
+            "end": end,
+            "parent": _id(parent[s]) if s in parent else None,
+            "task": _opt_str(G.one(s, "taskContext")),
+            "goal": _opt_str(G.one(s, "goalContext")),
+            "status": _status(G, s, end),
+            "participants": parts,
+            "failures": failures,
+            "params": params,
+            "iri": str(s),
+        }
+        out.append(action)
+    out.sort(key=lambda a: (a["start"], a["id"]))
+    return out, counts
+
+
+def _opt_str(v) -> str | None:
+    return None if v is None else str(v)
+
+
+def _episode_bounds(ctx: _Ctx) -> tuple[float | None, float | None]:
+    G = ctx.G
+    for e in ctx.roles["experiment"]:
+        lo, hi = G.one(e, "timeStart"), G.one(e, "timeEnd")
+        if isinstance(lo, rdflib.Literal) and isinstance(hi, rdflib.Literal):
+            return float(lo.toPython()), float(hi.toPython())
+    times = [t for t in ctx.time.values() if t is not None]
+    return (min(times), max(times)) if times else (None, None)
+
+
+def _contact_events(ctx: _Ctx, episode_end: float | None) -> list[dict]:
+    G = ctx.G
+    out = []
+    for s in ctx.roles["contact"]:
+        objs = [ctx.object_id(o) for o in G.all(s, "inContact")]
+        objs = [o for o in objs if o]
+        start, end = ctx.t(s, "startTime"), ctx.t(s, "endTime")
+        if len(objs) < 2 or start is None:
+            continue
+        common = {"objects": objs[:2], "situation": _id(s), "task": _opt_str(G.one(s, "taskContext"))}
+        out.append({"id": f"{_id(s)}_contact", "type": "ContactEvent", "time": start, **common})
+        still_touching = end is None or (episode_end is not None and end >= episode_end)
+        if not still_touching:
+            out.append({"id": f"{_id(s)}_leave", "type": "LeavingContactEvent", "time": end, **common})
+    return out
+
+
+def _flow_role(ctx: _Ctx, s, props: tuple[str, ...]) -> str | None:
+    for p in props:
+        for v in ctx.G.all(s, p):
+            oid = ctx.object_id(v)
+            if oid:
+                return oid
+    return None
+
+
+def _nearest_fluid(fluids: list[str], t: float, contacts: list[dict]) -> str | None:
+    def dist(f: str) -> float:
+        ts = [c["time"] for c in contacts if c["type"] == "ContactEvent" and f in c["objects"]]
+        return min((abs(x - t) for x in ts), default=float("inf"))
+
+    return min(fluids, key=dist) if fluids else None
+
+
+def _flow_events(ctx: _Ctx, contacts: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Flow events, plus flows left as annotations because no fluid could be identified."""
+    fluids = [o["id"] for o in ctx.objects.values() if is_a(o["type"], "Fluid")]
+    events, leftovers = [], []
+    for s in ctx.roles["flow"]:
+        start, end = ctx.t(s, "startTime"), ctx.t(s, "endTime")
+        if start is None:
+            continue
+        fluid = _flow_role(ctx, s, FLUID_PROPS)
+        inferred = []
+        if fluid is None:
+            fluid = _nearest_fluid(fluids, start, contacts)
+            inferred = ["fluid"] if fluid else []
+        if fluid is None:
+            leftovers.append(_annotation(ctx, s))
+            continue
+        source, target = _flow_role(ctx, s, SOURCE_PROPS), _flow_role(ctx, s, TARGET_PROPS)
+        base: dict[str, Any] = {
+            "type": "FluidFlowEvent",
+            "objects": [o for o in (fluid, source, target) if o],
+            "fluid": fluid,
+            "situation": _id(s),
+        }
+        base.update({k: v for k, v in (("source", source), ("target", target)) if v})
+        if inferred:
+            base["inferred"] = inferred
+        events.append({"id": f"{_id(s)}_flow_start", "time": start, **base})
+        if end is not None and end > start:
+            events.append({"id": f"{_id(s)}_flow_end", "time": end, **base})
+    return events, leftovers
+
+
+def _annotation(ctx: _Ctx, s) -> dict[str, Any]:
+    objs = []
+    for prop in ("objectActedOn", "inContact", "detectedObject"):
+        for v in ctx.G.all(s, prop):
+            oid = ctx.object_id(v)
+            if oid and oid not in objs:
+                objs.append(oid)
+    start = ctx.t(s, "startTime")
+    end = ctx.t(s, "endTime")
+    return {
+        "id": _id(s),
+        "type": _first_type(ctx.G, s),
+        "start": start,
+        "end": end if end is not None else start,
+        "objects": objs,
+        "source": SOURCE,
+        "task": _opt_str(ctx.G.one(s, "taskContext")),
+    }
+
+
+def _header(ctx: _Ctx, name: str | None, start, end) -> dict[str, Any]:
+    G = ctx.G
+    meta: dict[str, Any] = {"source_format": SOURCE}
+    exp_name = None
+    for e in ctx.roles["experiment"]:
+        exp_name = _opt_str(G.one(e, "experimentName")) or exp_name
+        if G.one(e, "experiment") is not None:
+            meta["experiment"] = str(G.one(e, "experiment"))
+    if exp_name:
+        meta["experiment_name"] = exp_name
+    onto = next(iter(G.g.subjects(RDF.type, OWL.Ontology)), None)
+    if onto is not None:
+        meta["ontology"] = str(onto)
+    return {
+        "name": name or meta.get("experiment") or exp_name or "knowrob-owl import",
+        "agent": None,
+        "environment": None,
+        "start": start,
+        "end": end,
+        "time_origin": "unix" if start is not None and start > 1e8 else "episode",
+        "meta": meta,
+    }
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def parse_graph(data: bytes) -> rdflib.Graph:
+    """RDF/XML (the legacy logs), falling back to Turtle; InvalidMemory when neither parses."""
+    errors = []
+    for fmt in ("xml", "turtle"):
+        g = rdflib.Graph()
+        try:
+            g.parse(data=data, format=fmt)
+            return g
+        except Exception as exc:  # rdflib raises parser-specific exception types
+            errors.append(f"{fmt}: {exc}")
+    raise InvalidMemory([Problem("", "not an OWL/RDF document (" + "; ".join(errors) + ")")],
+                        "Invalid KnowRob OWL log")
+
+
+def import_knowrob_owl(data: bytes, name: str | None = None) -> dict[str, Any]:
+    """A v1 document dict from one legacy KnowRob OWL episodic memory."""
+    G = _Graph(parse_graph(data))
+    ctx = _Ctx(G, classify(G))
+    for s in ctx.roles["other"]:
+        if any(is_a(t, "PhysicalObject") for t in G.types.get(s, ())) or G.all(s, "designator"):
+            ctx.object_id(s)
+    actions, failure_counts = _actions(ctx)
+    lo, hi = _episode_bounds(ctx)
+    contacts = _contact_events(ctx, hi)
+    flows, flow_notes = _flow_events(ctx, contacts)
+    annotations = [_annotation(ctx, s) for s in ctx.roles["annotation"]] + flow_notes
+    events = sorted(contacts + flows, key=lambda e: (e["time"], e["id"]))
+    times = [a["start"] for a in actions] + [a["end"] for a in actions if a["end"] is not None]
+    times += [e["time"] for e in events] + [a["start"] for a in annotations]
+    times = [t for t in times if t is not None]
+    start = lo if lo is not None else min(times, default=0.0)
+    end = hi if hi is not None else max(times, default=start)
+    start, end = min([start, *times]), max([end, *times])
+    header = _header(ctx, name, start, end)
+    header["meta"]["failure_counts"] = dict(sorted(failure_counts.items()))
+    actions = [a for a in actions if a["start"] is not None]
+    return {
+        "format": FORMAT,
+        "memory": header,
+        "objects": sorted(ctx.objects.values(), key=lambda o: o["id"]),
+        "events": events,
+        "actions": actions,
+        "motions": [],
+        "reasoning": [],
+        "contacts": [],
+        "annotations": sorted(annotations, key=lambda a: (a["start"], a["id"])),
+    }
+
+
+def import_files(files: Mapping[str, bytes]) -> tuple[dict[str, Any], dict]:
+    """Registry entry (`memories.importers.IMPORTERS`): the first `.owl` file, no arrays."""
+    if not files:
+        raise InvalidMemory([Problem("", "no file given")], "Invalid KnowRob OWL log")
+    name, data = next(((n, d) for n, d in files.items() if n.lower().endswith(".owl")),
+                      next(iter(files.items())))
+    stem = name.rsplit("/", 1)[-1].rsplit(".", 1)[0] if name else None
+    return import_knowrob_owl(data, stem), {}

@@ -1,0 +1,91 @@
+"""Loading the force-event TBox: file path, rdflib graph, owlready2 ontology, class hierarchy.
+
+The parsers need only "is X a SupportingSurface?" — answered from a small cached subclass
+map read with rdflib (told `rdfs:subClassOf` between named classes, transitively closed),
+never from the reasoner.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import rdflib
+from rdflib.namespace import OWL, RDF, RDFS
+
+#: namespace of every class and property in force_events.owl.
+NS = "https://robomemory.org/ontology/force-events#"
+FE = rdflib.Namespace(NS)
+ONTOLOGY_IRI = "https://robomemory.org/ontology/force-events"
+DUL = rdflib.Namespace("http://www.ontologydesignpatterns.org/ont/dul/DUL.owl#")
+SOMA = rdflib.Namespace("http://www.ease-crc.org/ont/SOMA.owl#")
+
+
+def ontology_path() -> Path:
+    """Absolute path of the TBox file shipped with the package."""
+    return Path(__file__).resolve().parent / "force_events.owl"
+
+
+@cache
+def tbox_graph() -> rdflib.Graph:
+    """The TBox as an rdflib graph (cached; do not mutate, copy it instead)."""
+    g = rdflib.Graph()
+    g.parse(ontology_path(), format="xml")
+    return g
+
+
+def load_owlready(world=None):
+    """The TBox as an owlready2 ontology, in `world` (a fresh World when None)."""
+    import owlready2
+
+    world = world or owlready2.World()
+    return world.get_ontology(ontology_path().as_uri()).load()
+
+
+def local_name(iri: str) -> str:
+    """The part of an IRI after '#' (or the last '/')."""
+    s = str(iri)
+    return s.rsplit("#", 1)[-1] if "#" in s else s.rstrip("/").rsplit("/", 1)[-1]
+
+
+@cache
+def superclasses() -> dict[str, frozenset[str]]:
+    """Local class name -> all its named superclasses in the fe namespace, itself included."""
+    g = tbox_graph()
+    direct: dict[str, set[str]] = {}
+    for cls in g.subjects(RDF.type, OWL.Class):
+        if isinstance(cls, rdflib.URIRef) and str(cls).startswith(NS):
+            direct.setdefault(local_name(cls), set())
+    for sub, sup in g.subject_objects(RDFS.subClassOf):
+        if str(sub).startswith(NS) and isinstance(sup, rdflib.URIRef) and str(sup).startswith(NS):
+            direct.setdefault(local_name(sub), set()).add(local_name(sup))
+    closed: dict[str, frozenset[str]] = {}
+
+    def up(name: str, seen: frozenset[str] = frozenset()) -> frozenset[str]:
+        if name in closed:
+            return closed[name]
+        acc = {name}
+        for sup in direct.get(name, ()):
+            if sup not in seen:
+                acc |= up(sup, seen | {name})
+        closed[name] = frozenset(acc)
+        return closed[name]
+
+    for name in direct:
+        up(name)
+    return closed
+
+
+def is_a(type_name: str | None, cls: str) -> bool:
+    """Whether the ontology class `type_name` is `cls` or one of its subclasses."""
+    return bool(type_name) and cls in superclasses().get(type_name, frozenset((type_name,)))
+
+
+def subclasses(cls: str) -> frozenset[str]:
+    """All named classes that are `cls` or below it."""
+    return frozenset(n for n, sups in superclasses().items() if cls in sups)
+
+
+def known_class(type_name: str) -> bool:
+    """Whether the TBox defines a class with this local name."""
+    return type_name in superclasses()

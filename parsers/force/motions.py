@@ -1,0 +1,308 @@
+"""Motion phases: which situations are arm motions, and the most specific motion class of each.
+
+Where an arm motion occurred comes from one of three sources (first that applies):
+
+1. `motion-stream` — the memory has a `motions` stream: a contact situation between a body
+   part P and an object is a motion when a streamed motion whose `part_moved` is P, or a
+   whole P is `partOf`, occurs during it (closed intersection).
+2. `hand-contact` — no stream: every contact situation between a body part and an object.
+3. `support-gap` — an object (not a body part, not a fluid) that leaves contact with every
+   SupportingSurface and later regains one, with no motion of (1)/(2) on it meanwhile, was
+   held against gravity: an unobserved carrying motion from the loss to the gain. The carrier
+   is the body part with an event nearest to the loss (none if the memory has no body part).
+   With a stream, a streamed motion must occur during the gap.
+
+Each candidate gets the first class of `MOTION_CLASSES` whose conditions hold (most specific
+first; siblings are disjoint, so at most one holds at each level).
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_left
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+from parsers.allen import occurs_during
+from parsers.force.events import EventIndex
+from parsers.force.kinds import Kinds
+
+Item = dict[str, Any]
+
+INF = float("inf")
+
+
+def _iv(item: Item) -> tuple[float, float | None]:
+    return item["start"], item["end"]
+
+
+def _body_contacts(sits: list[Item], kinds: Kinds) -> list[tuple[Item, str, str]]:
+    """(situation, body part, other object) for contact situations touching a body part."""
+    out = []
+    for s in sits:
+        if s["type"] != "ContactSituation" or len(s["objects"]) != 2:
+            continue
+        a, b = s["objects"]
+        if kinds.is_(a, "BodyPart"):
+            out.append((s, a, b))
+        elif kinds.is_(b, "BodyPart"):
+            out.append((s, b, a))
+    return out
+
+
+def _candidate(sit: Item | None, part: str | None, obj: str, rule: str, **kw: Any) -> Item:
+    return {
+        "situation": sit["id"] if sit else None,
+        "start": kw.pop("start", sit["start"] if sit else None),
+        "end": kw.pop("end", sit["end"] if sit else None),
+        "contact_part": part,
+        "object": obj,
+        "rule": rule,
+        "evidence": kw.pop("evidence", [sit["id"]] if sit else []),
+        **kw,
+    }
+
+
+def from_stream(memory_motions: list[Item], sits: list[Item], kinds: Kinds) -> list[Item]:
+    """Source 1: body-part contact situations during which a streamed motion occurred."""
+    by_part: dict[str, list[Item]] = defaultdict(list)
+    for m in memory_motions:
+        if m.get("part_moved"):
+            by_part[m["part_moved"]].append(m)
+    out = []
+    for sit, part, obj in _body_contacts(sits, kinds):
+        hits = [
+            m
+            for moved, ms in by_part.items()
+            if kinds.part_of(part, moved)
+            for m in ms
+            if occurs_during(_iv(m), (sit["start"], INF if sit["end"] is None else sit["end"]))
+        ]
+        if hits:
+            moved = hits[0]["part_moved"]
+            ev = [sit["id"], *(m["id"] for m in hits)]
+            out.append(_candidate(sit, part, obj, "motion-stream", part_moved=moved, evidence=ev))
+    return out
+
+
+def from_contacts(sits: list[Item], kinds: Kinds) -> list[Item]:
+    """Source 2: every body-part contact situation (no motion stream recorded)."""
+    return [
+        _candidate(sit, part, obj, "hand-contact", part_moved=kinds.arm_of(part) or part)
+        for sit, part, obj in _body_contacts(sits, kinds)
+    ]
+
+
+def support_intervals(sits: list[Item], kinds: Kinds) -> dict[str, list[Item]]:
+    """Object -> contact situations with a SupportingSurface, by start time."""
+    out: dict[str, list[Item]] = defaultdict(list)
+    for s in sits:
+        if s["type"] != "ContactSituation" or len(s["objects"]) != 2:
+            continue
+        a, b = s["objects"]
+        for x, y in ((a, b), (b, a)):
+            if kinds.is_(y, "SupportingSurface") and not (
+                kinds.is_(x, "BodyPart") or kinds.is_(x, "Fluid")
+            ):
+                out[x].append(s)
+    for v in out.values():
+        v.sort(key=lambda s: s["start"])
+    return out
+
+
+def support_gaps(sits: list[Item], kinds: Kinds) -> list[tuple[str, Item, Item]]:
+    """(object, situation whose stopper lost the last support, situation whose starter regained one)."""
+    gaps = []
+    for obj, sup in support_intervals(sits, kinds).items():
+        cur_end, cur_sit = None, None
+        for s in sup:
+            if cur_sit is None:
+                cur_sit, cur_end = s, s["end"]
+                continue
+            if cur_end is None:
+                break
+            if s["start"] > cur_end:
+                gaps.append((obj, cur_sit, s))
+                cur_sit, cur_end = s, s["end"]
+            elif s["end"] is None or s["end"] > cur_end:
+                cur_sit, cur_end = s, s["end"]
+    return gaps
+
+
+class _Nearest:
+    """Body part with an event nearest to a time."""
+
+    def __init__(self, index: EventIndex, kinds: Kinds):
+        self.parts = kinds.of_class("BodyPart")
+        times: list[tuple[float, str]] = []
+        for ev in index.by_id.values():
+            for o in ev.get("objects") or ():
+                if o in self.parts:
+                    times.append((ev["time"], o))
+        times.sort()
+        self.times = times
+        self.keys = [t for t, _ in times]
+
+    def __call__(self, t: float) -> str | None:
+        if not self.times:
+            return self.parts[0] if self.parts else None
+        i = bisect_left(self.keys, t)
+        near = [self.times[j] for j in (i - 1, i) if 0 <= j < len(self.times)]
+        return min(near, key=lambda x: abs(x[0] - t))[1]
+
+
+def from_support_gaps(
+    sits: list[Item], covered: list[Item], index: EventIndex, kinds: Kinds, stream: list[Item]
+) -> list[Item]:
+    """Source 3: unobserved carrying inferred from a closed gap in an object's support."""
+    by_obj: dict[str, list[Item]] = defaultdict(list)
+    for c in covered:
+        by_obj[c["object"]].append(c)
+    nearest = _Nearest(index, kinds)
+    out = []
+    for obj, lost, gained in support_gaps(sits, kinds):
+        t0, t1 = lost["end"], gained["start"]
+        if any(occurs_during(_iv(c), (t0, t1)) for c in by_obj.get(obj, ())):
+            continue
+        ev = [lost["stopper"], gained["starter"]]
+        if stream:
+            during = [m for m in stream if occurs_during(_iv(m), (t0, t1))]
+            if not during:
+                continue
+            ev += [m["id"] for m in during]
+        carrier = nearest(t0)
+        moved = kinds.arm_of(carrier) or carrier if carrier else None
+        out.append(
+            _candidate(
+                None,
+                carrier,
+                obj,
+                "support-gap",
+                start=t0,
+                end=t1,
+                evidence=ev,
+                part_moved=moved,
+                starter=lost["stopper"],
+                stopper=gained["starter"],
+            )
+        )
+    return out
+
+
+def candidates(memory_motions: list[Item], sits: list[Item], index: EventIndex, kinds: Kinds):
+    """All arm-motion candidates of a memory, from the first source that applies."""
+    direct = from_stream(memory_motions, sits, kinds) if memory_motions else from_contacts(sits, kinds)
+    return direct + from_support_gaps(sits, direct, index, kinds, memory_motions)
+
+
+# ---------------------------------------------------------------- classification
+class Context:
+    """What the class conditions look at: kinds, events, fluid-flow situations by source."""
+
+    def __init__(self, sits: list[Item], index: EventIndex, kinds: Kinds, objects: dict[str, Item]):
+        self.kinds, self.index, self.objects = kinds, index, objects
+        self.flows_by_source: dict[str, list[Item]] = defaultdict(list)
+        for s in sits:
+            if s["type"] == "FluidFlowSituation" and s.get("source"):
+                self.flows_by_source[s["source"]].append(s)
+        self.support = support_intervals(sits, kinds)
+
+
+def _loses_support_during(c: Item, ctx: Context) -> bool:
+    end = INF if c["end"] is None else c["end"]
+    return any(
+        s["end"] is not None and c["start"] <= s["end"] <= end
+        for s in ctx.support.get(c["object"], ())
+    )
+
+
+def is_carrying(c: Item, ctx: Context) -> bool:
+    """A held contact with a movable object; a supporting surface only if it is lifted."""
+    obj = c["object"]
+    if ctx.kinds.is_(obj, "BodyPart"):
+        return False
+    if c["rule"] == "support-gap":
+        return True
+    return not ctx.kinds.is_(obj, "SupportingSurface") or _loses_support_during(c, ctx)
+
+
+def pouring_subgoals(c: Item, ctx: Context) -> list[Item]:
+    """Fluid-flow situations out of the carried container that start during the motion."""
+    obj = c["object"]
+    if not ctx.kinds.is_(obj, "Container"):
+        return []
+    declared = ctx.objects.get(obj, {}).get("contains")
+    end = INF if c["end"] is None else c["end"]
+    return [
+        f
+        for f in ctx.flows_by_source.get(obj, ())
+        if c["start"] <= f["start"] <= end and (not declared or f.get("fluid") in declared)
+    ]
+
+
+def cutting_events(c: Item, ctx: Context) -> list[str]:
+    """Creation/destruction events during the motion whose cutter is the carried tool."""
+    obj = c["object"]
+    if not ctx.kinds.is_(obj, "CuttingTool"):
+        return []
+    out = []
+    for etype in ("DestructionEvent", "CreationEvent"):
+        for ev in ctx.index.between(obj, etype, c["start"], c["end"]):
+            if ev.get("cutter", obj) == obj:
+                out.append(ev["id"])
+    return out
+
+
+#: most specific first: (class, condition). A condition returns extra item keys or None.
+MOTION_CLASSES: list[tuple[str, Callable[[Item, Context], dict[str, Any] | None]]] = [
+    (
+        "CuttingMotion",
+        lambda c, x: {"cut_events": ev} if is_carrying(c, x) and (ev := cutting_events(c, x)) else None,
+    ),
+    (
+        "PouringMotion",
+        lambda c, x: {"subgoals": [f["id"] for f in fs]}
+        if is_carrying(c, x) and (fs := pouring_subgoals(c, x))
+        else None,
+    ),
+    ("CarryingMotion", lambda c, x: {} if is_carrying(c, x) else None),
+    ("ArmMotion", lambda c, x: {}),
+]
+
+
+def most_specific(c: Item, ctx: Context) -> tuple[str, dict[str, Any]]:
+    """The first motion class whose condition holds, with the keys it adds."""
+    for cls, cond in MOTION_CLASSES:
+        extra = cond(c, ctx)
+        if extra is not None:
+            return cls, extra
+    raise AssertionError("ArmMotion always holds")
+
+
+def classify(cands: list[Item], ctx: Context, prefix: str = "mot") -> list[Item]:
+    """Derived-motion items: each candidate typed by the first class whose condition holds."""
+    out = []
+    for n, c in enumerate(sorted(cands, key=lambda c: (c["start"], c["object"])), 1):
+        cls, extra = most_specific(c, ctx)
+        carried = c["object"] if cls != "ArmMotion" else None
+        objs = [o for o in (c["contact_part"], c["object"]) if o]
+        evidence = list(c["evidence"]) + list(extra.get("subgoals", ())) + list(
+            extra.get("cut_events", ())
+        )
+        item = {
+            "id": f"{prefix}-{n}",
+            "type": cls,
+            "start": c["start"],
+            "end": c["end"],
+            "objects": objs,
+            "rule": c["rule"],
+            "evidence": evidence,
+            "part_moved": c.get("part_moved"),
+            "contact_part": c["contact_part"],
+            "carried": carried,
+            "situation": c["situation"],
+            **{k: c[k] for k in ("starter", "stopper") if k in c},
+            **extra,
+        }
+        out.append(item)
+    return out

@@ -1,0 +1,182 @@
+"""Activity rules as data: patterns over motions, situations and events with order constraints.
+
+A rule anchors on derived motions, situations or events of some ontology classes (subclasses
+included) and binds further parts, each an event/situation/motion involving the anchor's
+object, constrained by Allen relations between bindings (`parsers.allen`). The first complete
+binding in each part's preference order (`latest` / `earliest`) wins, with backtracking, so
+every anchor yields at most one activity per rule. Named checks and extras (`checks`,
+`extras`) are looked up in `parsers.force.activities.CHECKS` / `EXTRAS`.
+
+References inside constraints: a variable name (its interval; events are points), or
+`var.start` / `var.end` (points; an open end is +infinity). The anchor is always `s`.
+
+Adding a rule = appending one `Rule` to `RULES`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Part:
+    """One more item the pattern needs (or, with `absent`, must not find)."""
+
+    var: str
+    kind: str  # "event" | "situation" | "motion"
+    types: tuple[str, ...]
+    #: the part must involve the anchor's object (for events: as one of its objects).
+    on_anchor_object: bool = True
+    #: motions/situations only: the part must list the anchor in its evidence.
+    cites_anchor: bool = False
+    #: for contact events: the other object must be of this class.
+    partner_class: str | None = None
+    constraints: tuple[tuple[str, str, str], ...] = ()
+    prefer: str = "earliest"  # or "latest"
+    checks: tuple[str, ...] = ()
+    absent: bool = False
+
+
+@dataclass(frozen=True)
+class Rule:
+    name: str
+    produces: str
+    anchor_kind: str  # "motion" | "situation" | "event"
+    anchor_types: tuple[str, ...]
+    parts: tuple[Part, ...] = ()
+    #: checks on the anchor alone, before any part is bound.
+    anchor_checks: tuple[str, ...] = ()
+    #: checks on the complete binding.
+    checks: tuple[str, ...] = ()
+    #: functions adding keys (e.g. `target`) to the activity; returning None rejects it.
+    extras: tuple[str, ...] = ()
+    #: the activity's interval: hull of these references.
+    span: tuple[str, ...] = ("s",)
+    doc: str = field(default="", compare=False)
+
+
+SUPPORT = "SupportingSurface"
+
+RULES: tuple[Rule, ...] = (
+    Rule(
+        name="pick-and-place",
+        produces="PickAndPlace",
+        anchor_kind="motion",
+        anchor_types=("CarryingMotion",),
+        parts=(
+            # loose-support-event(?s, ?ev1, ?obj): before(?ev1, stopper(?s))
+            Part(
+                "ev1",
+                "event",
+                ("LeavingContactEvent",),
+                partner_class=SUPPORT,
+                constraints=(("ev1", "before", "s.end"),),
+                prefer="latest",
+            ),
+            # gain-support-event(?s, ?ev2, ?obj): after(?ev2, starter(?s)); before(?ev1, ?ev2)
+            Part(
+                "ev2",
+                "event",
+                ("ContactEvent",),
+                partner_class=SUPPORT,
+                constraints=(("ev2", "after", "s.start"), ("ev1", "before", "ev2")),
+            ),
+        ),
+        span=("s", "ev1", "ev2"),
+        doc="Algorithm 1 of Bessler et al.: carrying motion; loss of support before its "
+        "stopper, gain of support after its starter, loss before gain.",
+    ),
+    Rule(
+        name="grasp",
+        produces="Grasping",
+        anchor_kind="motion",
+        anchor_types=("CarryingMotion",),
+        doc="A carrying motion holds the object: the grasp spans it.",
+    ),
+    Rule(
+        name="lift",
+        produces="Lifting",
+        anchor_kind="motion",
+        anchor_types=("CarryingMotion",),
+        parts=(
+            Part(
+                "ev1",
+                "event",
+                ("LeavingContactEvent",),
+                partner_class=SUPPORT,
+                constraints=(("ev1", "within", "s"),),
+            ),
+        ),
+        span=("s.start", "ev1"),
+        doc="The carried object loses support during the motion: from its start to lift-off.",
+    ),
+    Rule(
+        name="place",
+        produces="Placing",
+        anchor_kind="motion",
+        anchor_types=("CarryingMotion",),
+        parts=(
+            Part(
+                "ev2",
+                "event",
+                ("ContactEvent",),
+                partner_class=SUPPORT,
+                constraints=(("ev2", "within", "s"),),
+                prefer="latest",
+            ),
+        ),
+        span=("ev2", "s.end"),
+        doc="The carried object gains support during the motion: from set-down to its end.",
+    ),
+    Rule(
+        name="pouring",
+        produces="Pouring",
+        anchor_kind="situation",
+        anchor_types=("FluidFlowSituation",),
+        parts=(Part("m", "motion", ("PouringMotion",), on_anchor_object=False, cites_anchor=True),),
+        extras=("pour_target",),
+        checks=("fluid_reaches_target",),
+        span=("s",),
+        doc="A fluid-flow situation that is the subgoal of a pouring motion and whose fluid "
+        "reaches the pouring target.",
+    ),
+    Rule(
+        name="spilling-missed-target",
+        produces="Spilling",
+        anchor_kind="situation",
+        anchor_types=("FluidFlowSituation",),
+        parts=(Part("m", "motion", ("PouringMotion",), on_anchor_object=False, cites_anchor=True),),
+        extras=("pour_target",),
+        checks=("fluid_misses_target",),
+        span=("s",),
+        doc="Pouring was intended but the fluid reached something other than the target.",
+    ),
+    Rule(
+        name="spilling-unintended",
+        produces="Spilling",
+        anchor_kind="situation",
+        anchor_types=("FluidFlowSituation",),
+        parts=(
+            Part(
+                "m",
+                "motion",
+                ("PouringMotion",),
+                on_anchor_object=False,
+                cites_anchor=True,
+                absent=True,
+            ),
+        ),
+        span=("s",),
+        doc="Fluid flow that no pouring motion intends.",
+    ),
+    Rule(
+        name="collision",
+        produces="Collision",
+        anchor_kind="event",
+        anchor_types=("ContactEvent",),
+        anchor_checks=("during_activity", "unexpected"),
+        span=("s", "s.situation"),
+        doc="A contact during an activity that no derived activity or motion expects "
+        "(runs last: it looks at everything derived before it).",
+    ),
+)
