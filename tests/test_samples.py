@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import importlib.util
+import json
+import re
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from memories.validation import loads, parse_memory
+from memories.validation import InvalidMemory, loads, parse_memory
 
 SAMPLES = Path(__file__).resolve().parents[1] / "memories" / "samples"
 SAMPLE_FILES = sorted(SAMPLES.glob("*.json"))
@@ -197,3 +199,34 @@ def test_cutting_sample_if_present():
     cuts = [e for e in m.items("events") if e["type"] in ("DestructionEvent", "CreationEvent")]
     assert all(e.get("cutter") == "knife_1" for e in cuts)
     assert all(g.centroid is not None and g.aabb_min is None for g in m.geometry)
+
+
+# ------------------------------------------------------------------------------ FORMAT.md
+
+
+def test_format_md_example_is_valid():
+    text = (SAMPLES.parent / "FORMAT.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```json\n(.*?)```", text, re.S)
+    example = json.loads(blocks[-1])  # the last JSON block is "A complete example"
+    memory = parse_memory(example)
+    assert memory.id == "example_grasp"
+    cup = [s.parent for s in memory.poses if s.frame == "cup_1"]
+    assert cup == ["map", "r_gripper_tool_frame"]
+    problem = json.loads(blocks[0])  # the error example has the shape the service answers with
+    assert {"type", "title", "status", "detail", "errors"} <= set(problem)
+    assert all(set(e) == {"pointer", "detail"} for e in problem["errors"])
+
+
+def test_format_md_npz_convention():
+    """The `.npz` naming FORMAT.md shows validates like inline arrays."""
+    t = np.arange(0.0, 1.0, 0.01)
+    quats = np.tile([0, 0, 0, 1.0], (len(t), 1))
+    arrays = {"base/t": t, "base/position": np.zeros((len(t), 3)), "base/orientation": quats}
+    doc = {"format": "robomemory/1", "memory": {"name": "npz", "start": 0.0, "end": 1.0, "time_origin": "episode"},
+           "poses": [{"frame": "base_link", "parent": "map", "npz": "base"}]}
+    memory = parse_memory(doc, arrays)
+    assert len(memory.poses[0]) == 100
+    del arrays["base/orientation"]
+    with pytest.raises(InvalidMemory) as err:
+        parse_memory(doc, arrays)
+    assert [p.pointer for p in err.value.problems] == ["/poses/0/orientation"]
