@@ -134,7 +134,11 @@ def _is_timepoint(G: _Graph, s) -> bool:
 
 
 def _is_designator(G: _Graph, s) -> bool:
-    return any(t.endswith("Designator") for t in G.types.get(s, ()))
+    """A designator individual (`CRAMDesignator`, …); `PerformActionDesignator` with a start
+    time is an action, not a designator."""
+    return G.one(s, "startTime") is None and any(
+        t.endswith("Designator") for t in G.types.get(s, ())
+    )
 
 
 ROLES: list[tuple[str, Callable[[_Graph, Any, set], bool]]] = [
