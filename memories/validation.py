@@ -268,6 +268,13 @@ def _check_finite(doc: Mapping[str, Any], problems: list[Problem]) -> None:
         problems.append(Problem(pointer(*path), "must be a finite number (no NaN or infinity)"))
 
 
+def _check_object_boxes(doc: Mapping[str, Any], problems: list[Problem]) -> None:
+    for i, o in enumerate(doc.get("objects") or []):
+        box = o.get("aabb")
+        if box and any(lo > hi for lo, hi in zip(box["min"], box["max"], strict=True)):
+            problems.append(Problem(pointer("objects", i, "aabb", "min"), "exceeds `aabb.max`"))
+
+
 def _check_action_tree(doc: Mapping[str, Any], problems: list[Problem]) -> None:
     parent = {a["id"]: a.get("parent") for a in doc.get("actions") or []}
     for i, a in enumerate(doc.get("actions") or []):
@@ -326,7 +333,8 @@ def parse_memory(raw: Any, arrays: Mapping[str, np.ndarray] | None = None) -> Me
         raise InvalidMemory(_pydantic_problems(err)) from err
     doc = model.model_dump(mode="json", exclude_none=True)
     problems: list[Problem] = []
-    _check_finite({k: v for k, v in doc.items() if k not in ("poses", "geometry")}, problems)
+    _check_finite({k: v for k, v in light.items() if k not in ("poses", "geometry")}, problems)
+    _check_object_boxes(doc, problems)
     _check_unique_ids(doc, problems)
     _check_references(doc, problems)
     _check_intervals(doc, problems)
