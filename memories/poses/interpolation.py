@@ -85,7 +85,7 @@ def bucket_track(buckets: Sequence[Bucket]) -> tuple[np.ndarray, np.ndarray]:
 def sample_one(mode: str, bucket: Bucket, time: float) -> scalar.Pose1:
     """One pose from one bucket (the one holding the latest sample at or before `time`)."""
     t = bucket.t
-    i = int(np.searchsorted(t, time, side="right")) - 1
+    i = int(t.searchsorted(time, side="right")) - 1  # the method skips numpy's dispatch wrapper
     if i < 0:
         i = 0
     row = bucket.values[i].tolist()
