@@ -352,7 +352,7 @@ class StoreSuite:
     )
     def test_items_time_filter(self, store: Store, t_min: float | None, t_max: float | None) -> None:
         """Closed-interval intersection against a brute-force reference, for every kind."""
-        m = make_memory("m1", 5)
+        m = make_memory("m1", 5, tracks=False)
         derived = make_derived()
         store.put_memory(m, derived)
         all_items = {**{k: m.items(k) for k in ITEM_KINDS if k not in ("objects", "contacts")}, **derived}

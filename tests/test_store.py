@@ -91,7 +91,10 @@ def real_mongo() -> MongoServer:
     return split_mongo_uri(uri)
 
 
-@pytest.fixture(params=["sqlite", "secantus", "mongodb"])
+MONGO_PARAMS = [pytest.param(p, marks=pytest.mark.mongo) for p in ("secantus", "mongodb")]
+
+
+@pytest.fixture(params=["sqlite", *MONGO_PARAMS])
 def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Backend]:
     if request.param == "sqlite":
         yield sqlite_backend(tmp_path / "store")
@@ -104,7 +107,7 @@ def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Backend]
         drop_database(b.url)
 
 
-@pytest.fixture(params=["secantus", "mongodb"])
+@pytest.fixture(params=MONGO_PARAMS)
 def mongo(request: pytest.FixtureRequest) -> Iterator[Backend]:
     """MongoDB-protocol backends only, for the commit protocol's own tests."""
     server = request.getfixturevalue("secantus_server") if request.param == "secantus" else real_mongo()
