@@ -1,0 +1,75 @@
+"""Dynamic spatial relations over a window of Θ frames (ESEC paper, Sec. III-C).
+
+The window is causal, [f - Θ, f], so a relation is known as soon as its frame arrives (online
+prediction needs that). Windows are clipped to the frames where the pair is co-present; on the
+first co-present frame the window [f, f+1] is used instead. Thresholds scale with each window's
+real duration, so key-frame recordings with uneven steps keep the papers' physical meaning.
+Precedence: touching at both ends (P1) gives MT (both moved, P3) or HT; otherwise the centroid
+distance change gives GC (< -τ), MA (> τ) or S.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from parsers.spatial.tolerances import Tolerances
+from parsers.spatial.vocab import DYNAMIC
+
+CODE = {s: k for k, s in enumerate(DYNAMIC)}
+
+
+def run_starts(mask: np.ndarray) -> np.ndarray:
+    """For each frame, the first frame of the run of True it belongs to (axis 0)."""
+    f = np.arange(mask.shape[0]).reshape((-1,) + (1,) * (mask.ndim - 1))
+    begin = mask & ~np.concatenate([np.zeros_like(mask[:1]), mask[:-1]], 0)
+    return np.maximum.accumulate(np.where(begin, f, 0), axis=0)
+
+
+def reference_frames(copresent: np.ndarray, theta: int) -> np.ndarray:
+    """Start frame of each frame's window, (F, N, N) int."""
+    n_f = copresent.shape[0]
+    f = np.arange(n_f).reshape(-1, 1, 1)
+    ref = np.maximum(f - theta, run_starts(copresent))
+    first = (ref == f) & copresent
+    nxt = np.minimum(f + 1, n_f - 1)
+    nxt_ok = np.take_along_axis(copresent, np.broadcast_to(nxt, copresent.shape), 0)
+    return np.where(first & nxt_ok, np.broadcast_to(nxt, ref.shape), ref)
+
+
+def dynamic(
+    centre: np.ndarray,
+    t: np.ndarray,
+    touching: np.ndarray,
+    neighbours: np.ndarray,
+    tol: Tolerances,
+    fps: float,
+) -> np.ndarray:
+    """Codes A/GC/MA/MT/HT/S per (F, N, N)."""
+    theta = tol.frames_for(tol.theta_frames, fps)
+    copresent = touching > 0
+    ref = reference_frames(copresent, theta)
+    f = np.broadcast_to(np.arange(t.shape[0]).reshape(-1, 1, 1), ref.shape)
+    early, late = np.minimum(ref, f), np.maximum(ref, f)
+    dist = np.linalg.norm(centre[:, :, None, :] - centre[:, None, :, :], axis=-1)
+    delta = np.take_along_axis(dist, late, 0) - np.take_along_axis(dist, early, 0)
+    span = np.abs(t[late] - t[early])
+    tau = tol.dynamic_per_second * span
+    move_tau = tol.moving_per_second * span
+    # displacement of each object over each pair's window (subject on axis 1, object on axis 2)
+    n = centre.shape[1]
+    c_i_late = np.take_along_axis(centre[:, :, None, :], late[..., None], 0)
+    c_i_early = np.take_along_axis(centre[:, :, None, :], early[..., None], 0)
+    c_j_late = np.take_along_axis(centre[:, None, :, :], late[..., None], 0)
+    c_j_early = np.take_along_axis(centre[:, None, :, :], early[..., None], 0)
+    moved_i = np.linalg.norm(c_i_late - c_i_early, axis=-1) > move_tau
+    moved_j = np.linalg.norm(c_j_late - c_j_early, axis=-1) > move_tau
+    p1 = (np.take_along_axis(touching, late, 0) == 2) & (np.take_along_axis(touching, early, 0) == 2)
+    codes = np.full(ref.shape, CODE["S"], np.int8)
+    codes[delta < -tau] = CODE["GC"]
+    codes[delta > tau] = CODE["MA"]
+    codes[p1 & ~(moved_i & moved_j)] = CODE["HT"]
+    codes[p1 & moved_i & moved_j] = CODE["MT"]
+    codes[~(copresent & neighbours)] = CODE["A"]
+    idx = np.arange(n)
+    codes[:, idx, idx] = CODE["A"]
+    return codes

@@ -1,0 +1,471 @@
+"""Synthetic AABB scenes of the eight MANIAC actions, seeded, for tests and benchmarks.
+
+push, put (on top), take (down), stir, cut, chop, hide (put over), uncover. Each scene is a
+small choreography of boxes in camera axes (x right, y down, z depth; the table top is y = 0)
+with random object sizes, poses, hand speeds, entry side, distractors and box noise. The hand
+is absent before it enters and after it leaves, as in the MANIAC videos. Objects are put down
+by releasing them a few centimetres above the surface and letting them fall, so the release is
+always observed before the landing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from memories.model import FORMAT, GeometryTrack, Memory
+
+ACTIONS = ("push", "put", "take", "stir", "cut", "chop", "hide", "uncover")
+G = 9.81
+
+
+@dataclass
+class _Body:
+    id: str
+    type: str
+    centre: np.ndarray
+    half: np.ndarray
+    keys: list[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=list)
+    span: tuple[float, float | None] = (0.0, None)
+
+    @property
+    def top(self) -> float:
+        return float(self.centre[1] - self.half[1])
+
+    @property
+    def bottom(self) -> float:
+        return float(self.centre[1] + self.half[1])
+
+
+@dataclass
+class Demo:
+    """One synthetic demonstration."""
+
+    label: str
+    tracks: list[GeometryTrack]
+    contacts: list[dict[str, Any]]
+    hand: str
+    objects: list[dict[str, Any]]
+    roles: dict[str, str]
+    seed: int
+
+    def memory(self) -> Memory:
+        """As a memory with one action spanning the scene, for `parsers.spatial.derive`."""
+        t0 = min(float(tr.t[0]) for tr in self.tracks)
+        t1 = max(float(tr.t[-1]) for tr in self.tracks)
+        doc = {
+            "format": FORMAT,
+            "memory": {"id": f"synthetic-{self.label}-{self.seed}", "name": self.label},
+            "objects": self.objects,
+            "actions": [
+                {
+                    "id": f"{self.label}-1",
+                    "type": self.label.capitalize(),
+                    "start": t0,
+                    "end": t1,
+                    "status": "succeeded",
+                    "participants": [{"object": o} for o in self.roles.values()],
+                }
+            ],
+            "contacts": self.contacts,
+        }
+        return Memory(doc=doc, geometry=self.tracks)
+
+
+class _Stage:
+    """Keyframed choreography; bodies keep their state between keyframes."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.t = 0.0
+        self.bodies: dict[str, _Body] = {}
+
+    def add(self, oid: str, type_: str, centre, half, start: float = 0.0) -> _Body:
+        b = _Body(oid, type_, np.asarray(centre, float), np.asarray(half, float), span=(start, None))
+        self.bodies[oid] = b
+        self.mark(oid)
+        return b
+
+    def mark(self, *ids: str) -> None:
+        for i in ids:
+            b = self.bodies[i]
+            b.keys.append((self.t, b.centre.copy(), b.half.copy()))
+
+    def wait(self, seconds: float) -> None:
+        self.t += seconds
+
+    def move(self, targets: dict[str, tuple[np.ndarray, np.ndarray | None]], duration: float):
+        self.mark(*targets)
+        self.t += max(duration, 1e-3)
+        for i, (c, h) in targets.items():
+            self.bodies[i].centre = np.asarray(c, float)
+            if h is not None:
+                self.bodies[i].half = np.asarray(h, float)
+        self.mark(*targets)
+
+    # hand helpers -----------------------------------------------------------------------
+    def hand_to(self, pos, speed: float, carry: str | None = None, carry_half=None) -> None:
+        hand = self.bodies["hand"]
+        pos = np.asarray(pos, float)
+        targets: dict[str, tuple[np.ndarray, np.ndarray | None]] = {"hand": (pos, None)}
+        if carry is not None:
+            obj = self.bodies[carry]
+            half = obj.half if carry_half is None else np.asarray(carry_half, float)
+            below = pos[1] + hand.half[1] + half[1]
+            targets[carry] = (np.array([pos[0], below, pos[2]]), half)
+        dist = float(np.linalg.norm(pos - hand.centre))
+        self.move(targets, dist / speed)
+
+    def hand_over(self, obj: _Body, gap: float, speed: float, carry=None, carry_half=None):
+        """Move the hand so that its (or the carried object's) bottom is `gap` above `obj`."""
+        self.hand_to(self.over(obj, gap, carry, carry_half), speed, carry, carry_half)
+
+    def over(self, obj: _Body, gap: float, carry=None, carry_half=None) -> np.ndarray:
+        """Hand position above `obj` with the hand (or carried object) bottom `gap` above it."""
+        hand = self.bodies["hand"]
+        depth = 0.0
+        if carry is not None:
+            half = self.bodies[carry].half if carry_half is None else np.asarray(carry_half)
+            depth += 2 * half[1]
+        y = obj.top - gap - depth - hand.half[1]
+        return np.array([obj.centre[0], y, obj.centre[2]])
+
+    def drop(self, oid: str, surface_top: float) -> None:
+        """Release `oid` and let it fall onto a surface (a few keyframes of free fall)."""
+        b = self.bodies[oid]
+        h = surface_top - b.bottom
+        if h <= 0:
+            return
+        total = float(np.sqrt(2 * h / G))
+        start, y0 = self.t, b.centre[1]
+        for frac in (0.5, 0.75, 1.0):
+            dt = total * frac
+            self.move({oid: (np.array([b.centre[0], y0 + 0.5 * G * dt**2, b.centre[2]]), None)},
+                      start + dt - self.t)
+
+    def enter(self, side: float, z: float) -> None:
+        hand = self.bodies["hand"]
+        hand.keys.clear()
+        hand.centre = np.array([0.65 * side, -_u(self.rng, 0.12, 0.18), z])
+        hand.span = (self.t, None)
+        self.mark("hand")
+
+    def leave(self, side: float, speed: float) -> None:
+        hand = self.bodies["hand"]
+        self.hand_to([0.6 * side, -0.38, hand.centre[2]], speed)
+        hand.span = (hand.span[0], self.t)
+
+
+def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(rng.uniform(lo, hi))
+
+
+def _half(rng, x, y, z) -> np.ndarray:
+    return np.array([_u(rng, *x), _u(rng, *y), _u(rng, *z)])
+
+
+def _rest(half: np.ndarray, x: float, z: float, surface: float = 0.0) -> np.ndarray:
+    return np.array([x, surface - half[1], z])
+
+
+class _Scene:
+    """Table, hand, distractors and the shared random draws of one demonstration."""
+
+    def __init__(self, rng: np.random.Generator, distractors: int) -> None:
+        self.rng = rng
+        self.st = _Stage(rng)
+        self.cz = _u(rng, 1.1, 1.3)
+        self.side = float(rng.choice([-1.0, 1.0]))
+        self.speed = lambda: _u(rng, 0.4, 0.8)
+        self.drop_h = _u(rng, 0.03, 0.045)
+        self.st.add("table", "Table", [_u(rng, -0.05, 0.05), 0.02, self.cz], [0.6, 0.02, 0.4])
+        hand_half = _half(rng, (0.035, 0.045), (0.025, 0.035), (0.035, 0.045))
+        self.st.add("hand", "Hand", [0.55 * self.side, -0.35, self.cz - 0.2], hand_half)
+        for k in range(distractors):
+            half = _half(rng, (0.02, 0.06), (0.02, 0.08), (0.02, 0.05))
+            x = _u(rng, -0.45, 0.45) + 0.1 * k
+            self.st.add(f"distractor{k}", "Item", _rest(half, x, self.cz + _u(rng, 0.22, 0.32)), half)
+        self.st.wait(_u(rng, 0.2, 0.5))
+        self.st.enter(self.side, self.cz - 0.2)
+
+    def spot(self, near: float, lo: float = 0.2, hi: float = 0.32) -> float:
+        return near + float(self.rng.choice([-1.0, 1.0])) * _u(self.rng, lo, hi)
+
+    def grasp(self, obj: _Body) -> None:
+        st = self.st
+        st.hand_over(obj, 0.12, self.speed())
+        st.hand_over(obj, 0.0, self.speed())
+
+    def put_down(self, oid: str, surface: _Body, x: float, z: float, carry_half=None) -> None:
+        st, speed = self.st, self.speed()
+        obj = st.bodies[oid]
+        half = obj.half if carry_half is None else np.asarray(carry_half)
+        hand = st.bodies["hand"]
+        y = surface.top - self.drop_h - 2 * half[1] - hand.half[1]
+        st.hand_to([x, y - 0.08, z], speed, oid, carry_half)
+        st.hand_to([x, y, z], speed, oid, carry_half)
+        st.drop(oid, surface.top)
+        st.hand_to(hand.centre + [0, -0.12, 0], self.speed())
+
+    def finish(self) -> None:
+        self.st.leave(self.side, self.speed())
+        self.st.wait(_u(self.rng, 0.2, 0.4))
+
+
+def _lift(sc: _Scene, oid: str, clearance_over: _Body, gap: float, carry_half=None) -> None:
+    """Raise `oid` straight up to clear `clearance_over` by `gap`, then carry it over there."""
+    st = sc.st
+    hand = st.bodies["hand"]
+    target = st.over(clearance_over, gap, oid, carry_half)
+    up = [hand.centre[0], min(target[1], hand.centre[1]), hand.centre[2]]
+    st.hand_to(up, sc.speed(), oid, carry_half)
+    st.hand_to(target, sc.speed(), oid, carry_half)
+
+
+def _push(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    half = _half(rng, (0.03, 0.05), (0.04, 0.06), (0.03, 0.05))
+    cup = st.add("cup", "Cup", _rest(half, _u(rng, -0.15, 0.15), sc.cz - _u(rng, 0.05, 0.12)), half)
+    hand = st.bodies["hand"]
+    d = -sc.side  # push away from the entry side
+    y = -(hand.half[1] + 0.025)
+    st.hand_to([cup.centre[0] - d * (half[0] + hand.half[0] + 0.12), y, cup.centre[2]], sc.speed())
+    st.hand_to([cup.centre[0] - d * (half[0] + hand.half[0]), y, cup.centre[2]], sc.speed())
+    shift = d * _u(rng, 0.15, 0.3)
+    speed = _u(rng, 0.3, 0.5)
+    st.move(
+        {
+            "hand": (hand.centre + [shift, 0, 0], None),
+            "cup": (cup.centre + [shift, 0, 0], None),
+        },
+        abs(shift) / speed,
+    )
+    st.hand_to(hand.centre + [-d * 0.12, 0, 0], sc.speed())
+    st.hand_to(hand.centre + [0, -0.25, 0], sc.speed())
+    return {"M": "cup"}
+
+
+def _put(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    ch = _half(rng, (0.03, 0.045), (0.04, 0.06), (0.03, 0.045))
+    bh = _half(rng, (0.08, 0.1), (0.04, 0.06), (0.07, 0.09))
+    x = _u(rng, -0.15, 0.15)
+    z = sc.cz - _u(rng, 0.0, 0.1)
+    cup = st.add("cup", "Cup", _rest(ch, x, z), ch)
+    box = st.add("box", "Box", _rest(bh, sc.spot(x, 0.22, 0.32), z), bh)
+    sc.grasp(cup)
+    _lift(sc, "cup", box, 0.06)
+    sc.put_down("cup", box, box.centre[0], box.centre[2])
+    return {"M": "cup", "P": "table", "S": "box"}
+
+
+def _take(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    ch = _half(rng, (0.03, 0.045), (0.04, 0.06), (0.03, 0.045))
+    bh = _half(rng, (0.08, 0.1), (0.04, 0.06), (0.07, 0.09))
+    x = _u(rng, -0.15, 0.15)
+    z = sc.cz - _u(rng, 0.0, 0.1)
+    box = st.add("box", "Box", _rest(bh, x, z), bh)
+    cup = st.add("cup", "Cup", _rest(ch, x + _u(rng, -0.03, 0.03), z, box.top), ch)
+    table = st.bodies["table"]
+    sc.grasp(cup)
+    _lift(sc, "cup", box, _u(rng, 0.05, 0.08))
+    sc.put_down("cup", table, sc.spot(x, 0.25, 0.35), z)
+    return {"M": "cup", "P": "box", "S": "table"}
+
+
+def _stir(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    length = _u(rng, 0.07, 0.085)
+    lying = np.array([length, 0.008, 0.012])
+    upright = np.array([0.012, length, 0.012])
+    ch = _half(rng, (0.04, 0.05), (0.045, 0.06), (0.04, 0.05))
+    x = _u(rng, -0.15, 0.15)
+    z = sc.cz - _u(rng, 0.0, 0.1)
+    cup = st.add("cup", "Cup", _rest(ch, x, z), ch)
+    spoon = st.add("spoon", "Spoon", _rest(lying, sc.spot(x, 0.22, 0.3), z - 0.02), lying)
+    table = st.bodies["table"]
+    sc.grasp(spoon)
+    _lift(sc, "spoon", cup, 0.05, upright)
+    hand = st.bodies["hand"]
+    depth = cup.bottom - 0.02 - 2 * upright[1] - hand.half[1]
+    st.hand_to([cup.centre[0], depth, cup.centre[2]], sc.speed(), "spoon")
+    radius = _u(rng, 0.008, min(0.02, ch[0] - upright[0] - 0.006))
+    period = _u(rng, 0.5, 0.8)
+    centre = hand.centre.copy()
+    for k in range(1, 8 * int(rng.integers(2, 5)) + 1):
+        a = 2 * np.pi * k / 8
+        st.hand_to(centre + radius * np.array([np.sin(a), 0, 1 - np.cos(a)]) - [0, 0, 0],
+                   2 * np.pi * radius / period, "spoon")
+    _lift(sc, "spoon", cup, 0.05)
+    sc.put_down("spoon", table, sc.spot(x, 0.22, 0.3), z - 0.02, lying)
+    return {"M": "spoon", "P": "table", "S": "cup"}
+
+
+def _blade_and_food(sc: _Scene, big: bool) -> tuple[_Body, _Body]:
+    rng, st = sc.rng, sc.st
+    kh = _half(rng, (0.1, 0.12), (0.008, 0.012), (0.012, 0.018))
+    if big:
+        kh = kh * [1.0, 1.0, 2.0]
+    fh = _half(rng, (0.02, 0.03), (0.02, 0.03), (0.07, 0.1))
+    x = _u(rng, -0.15, 0.15)
+    z = sc.cz - _u(rng, 0.0, 0.1)
+    food = st.add("cucumber", "Cucumber", _rest(fh, x, z), fh)
+    knife = st.add("knife", "Knife", _rest(kh, sc.spot(x, 0.2, 0.3), z + _u(rng, -0.03, 0.03)), kh)
+    return knife, food
+
+
+def _cut(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    knife, food = _blade_and_food(sc, big=False)
+    table = st.bodies["table"]
+    sc.grasp(knife)
+    _lift(sc, "knife", food, 0.06)
+    _lift(sc, "knife", food, 0.0)
+    hand = st.bodies["hand"]
+    base = hand.centre.copy()
+    stroke = _u(rng, 0.03, 0.05)
+    for k in range(int(rng.integers(2, 5))):
+        for sign in (1.0, -1.0):
+            st.hand_to(base + [sign * stroke, 0, 0], _u(rng, 0.2, 0.35), "knife")
+    st.hand_to(base, 0.3, "knife")
+    _lift(sc, "knife", food, 0.06)
+    sc.put_down("knife", table, sc.spot(food.centre[0], 0.2, 0.3), knife.centre[2])
+    return {"M": "knife", "P": "table", "S": "cucumber"}
+
+
+def _chop(sc: _Scene) -> dict[str, str]:
+    rng, st = sc.rng, sc.st
+    knife, food = _blade_and_food(sc, big=True)
+    table = st.bodies["table"]
+    sc.grasp(knife)
+    _lift(sc, "knife", food, 0.06)
+    for _ in range(3):
+        _lift(sc, "knife", food, 0.0)
+        st.wait(_u(rng, 0.15, 0.25))
+        _lift(sc, "knife", food, _u(rng, 0.05, 0.08))
+    sc.put_down("knife", table, sc.spot(food.centre[0], 0.2, 0.3), knife.centre[2])
+    return {"M": "knife", "P": "table", "S": "cucumber"}
+
+
+def _cover_and_item(sc: _Scene, covered: bool) -> tuple[_Body, _Body]:
+    rng, st = sc.rng, sc.st
+    vh = _half(rng, (0.06, 0.08), (0.04, 0.06), (0.06, 0.08))
+    ih = _half(rng, (0.02, 0.035), (0.02, 0.035), (0.02, 0.035))
+    ih[1] = min(ih[1], vh[1] - 0.01)
+    x = _u(rng, -0.15, 0.15)
+    z = sc.cz - _u(rng, 0.0, 0.1)
+    item = st.add("item", "Item", _rest(ih, x, z), ih)
+    cx = x if covered else sc.spot(x, 0.22, 0.3)
+    cover = st.add("cover", "Bowl", _rest(vh, cx, z), vh)
+    return cover, item
+
+
+def _hide(sc: _Scene) -> dict[str, str]:
+    cover, item = _cover_and_item(sc, covered=False)
+    table = sc.st.bodies["table"]
+    sc.grasp(cover)
+    _lift(sc, "cover", item, 0.05)
+    sc.put_down("cover", table, item.centre[0], item.centre[2])
+    return {"M": "cover", "P": "table", "S": "item"}
+
+
+def _uncover(sc: _Scene) -> dict[str, str]:
+    cover, item = _cover_and_item(sc, covered=True)
+    table = sc.st.bodies["table"]
+    sc.grasp(cover)
+    _lift(sc, "cover", item, 0.05)
+    sc.put_down("cover", table, sc.spot(item.centre[0], 0.25, 0.32), cover.centre[2])
+    return {"M": "cover", "P": "item"}
+
+
+SCRIPTS: dict[str, Callable[[_Scene], dict[str, str]]] = {
+    "push": _push,
+    "put": _put,
+    "take": _take,
+    "stir": _stir,
+    "cut": _cut,
+    "chop": _chop,
+    "hide": _hide,
+    "uncover": _uncover,
+}
+
+
+def _tracks(
+    st: _Stage, fps: float, noise: float, rng: np.random.Generator, centroid_only: bool
+) -> tuple[list[GeometryTrack], dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    end = st.t
+    t = np.arange(0.0, end + 0.5 / fps, 1.0 / fps)
+    tracks, clean = [], {}
+    for b in st.bodies.values():
+        kt = np.array([k[0] for k in b.keys])
+        kc = np.array([k[1] for k in b.keys])
+        kh = np.array([k[2] for k in b.keys])
+        t0, t1 = b.span[0], b.span[1] if b.span[1] is not None else end
+        tt = t[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
+        c = np.stack([np.interp(tt, kt, kc[:, a]) for a in range(3)], 1)
+        h = np.stack([np.interp(tt, kt, kh[:, a]) for a in range(3)], 1)
+        clean[b.id] = (tt, c - h, c + h)
+        lo = c - h + rng.normal(0, noise, c.shape)
+        hi = c + h + rng.normal(0, noise, c.shape)
+        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        if centroid_only:
+            tracks.append(GeometryTrack(b.id, tt, centroid=(lo + hi) / 2))
+        else:
+            tracks.append(GeometryTrack(b.id, tt, aabb_min=lo, aabb_max=hi))
+    return tracks, clean
+
+
+def _contacts(clean, threshold: float) -> list[dict[str, Any]]:
+    """Ground-truth contact intervals from the noise-free boxes (a physics engine's view)."""
+    ids = sorted(clean)
+    out = []
+    for a_pos, a in enumerate(ids):
+        for b in ids[a_pos + 1 :]:
+            ta, la, ha = clean[a]
+            tb, lb, hb = clean[b]
+            common, ia, ib = np.intersect1d(np.round(ta, 6), np.round(tb, 6), return_indices=True)
+            if common.size == 0:
+                continue
+            sep = np.maximum(la[ia] - hb[ib], lb[ib] - ha[ia])
+            gap = np.sqrt(np.square(np.maximum(sep, 0)).sum(1))
+            m = gap <= threshold
+            edges = np.diff(np.concatenate([[0], m.astype(int), [0]]))
+            s, e = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+            if s.size:
+                out.append({
+                    "id": f"contact-{a}-{b}",
+                    "objects": [a, b],
+                    "intervals": [[float(common[i]), float(common[j])] for i, j in zip(s, e, strict=True)],
+                })
+    return out
+
+
+def generate(
+    action: str,
+    seed: int = 0,
+    noise: float = 0.002,
+    distractors: int | None = None,
+    fps: float = 30.0,
+    centroid_only: bool = False,
+    with_contacts: bool = False,
+    contact_threshold: float = 0.005,
+) -> Demo:
+    """One demonstration of `action`; the same (action, seed) always gives the same scene."""
+    rng = np.random.default_rng([ACTIONS.index(action), seed])
+    n_d = int(rng.integers(0, 4)) if distractors is None else distractors
+    sc = _Scene(rng, n_d)
+    roles = SCRIPTS[action](sc)
+    sc.finish()
+    tracks, clean = _tracks(sc.st, fps, noise, rng, centroid_only)
+    contacts = _contacts(clean, contact_threshold) if with_contacts or centroid_only else []
+    objects = [{"id": b.id, "type": b.type} for b in sc.st.bodies.values()]
+    return Demo(action, tracks, contacts, "hand", objects, {"H": "hand", **roles}, seed)
+
+
+def dataset(per_action: int, seed: int = 0, **kw: Any) -> list[Demo]:
+    """`per_action` demos of each of the eight actions, seeds seed, seed+1, …"""
+    return [generate(a, seed + k, **kw) for a in ACTIONS for k in range(per_action)]

@@ -1,0 +1,183 @@
+"""ESEC similarity, 0-100 %, selectable by name.
+
+`lcs` follows the SEC papers (Aksoy et al. 2011, used by the ESEC paper): rows are compressed
+(consecutive repeats removed) and compared by the best sub-string alignment of the shorter row
+on the longer one; rows are put in correspondence by the assignment maximising total row
+similarity (scipy's Hungarian solver); then the column sequences of the corresponding rows are
+compared by their longest common subsequence. The result is the temporal similarity
+100 * LCS / max(columns), scaled by matched rows / max(rows) so a missing row costs similarity.
+A cell matches when all chosen blocks agree. `lcs_soft` counts the fraction of agreeing cells
+per column pair instead (reduces to `lcs` on exact matches). `padded` is the column-wise
+dissimilarity of the public ESEC code: rows aligned by role pair, the shorter chain padded with
+its last column, similarity = 100 * (1 - fraction of differing cells).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from parsers.spatial.esec import BLOCK_NAMES
+from parsers.spatial.vocab import BLOCKS
+
+
+@dataclass(frozen=True)
+class Encoded:
+    """Integer view of an ESEC: cells (rows, columns, blocks), equal columns merged."""
+
+    rows: tuple[tuple[str, str], ...]
+    cells: np.ndarray
+
+    @property
+    def key(self) -> tuple:
+        return (self.cells.shape, self.rows, self.cells.tobytes())
+
+
+def _dedupe_columns(cells: np.ndarray) -> np.ndarray:
+    if cells.shape[1] < 2:
+        return cells
+    change = np.any(cells[:, 1:] != cells[:, :-1], axis=(0, 2))
+    return cells[:, np.concatenate([[True], change])]
+
+
+def encode(esec: dict[str, Any], blocks: Sequence[str] = BLOCK_NAMES) -> Encoded:
+    blocks = [b for b in blocks if b in esec]
+    rows = tuple(tuple(r) for r in esec["rows"])
+    n_c = len(esec["times"])
+    cells = np.zeros((len(rows), n_c, len(blocks)), np.int16)
+    for k, b in enumerate(blocks):
+        table = {s: i for i, s in enumerate(BLOCKS[b])}
+        if rows:
+            cells[:, :, k] = np.array([[table[s] for s in row] for row in esec[b]]).reshape(
+                len(rows), n_c
+            )
+    return Encoded(rows, _dedupe_columns(cells))
+
+
+def _combined(cells: np.ndarray) -> np.ndarray:
+    """One integer per cell so equality means all blocks agree."""
+    base = 32
+    weights = base ** np.arange(cells.shape[-1])
+    return (cells.astype(np.int64) * weights).sum(-1)
+
+
+def _compress(seq: np.ndarray) -> np.ndarray:
+    if seq.shape[0] < 2:
+        return seq
+    return seq[np.concatenate([[True], seq[1:] != seq[:-1]])]
+
+
+def row_similarity(a: np.ndarray, b: np.ndarray) -> float:
+    """Best sub-string match of compressed rows, 100 * matches / longer length."""
+    a, b = _compress(a), _compress(b)
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return 0.0
+    short, long = (a, b) if a.shape[0] <= b.shape[0] else (b, a)
+    windows = np.lib.stride_tricks.sliding_window_view(long, short.shape[0])
+    return 100.0 * float((windows == short).sum(1).max()) / long.shape[0]
+
+
+def lcs_length(match: np.ndarray) -> float:
+    """(Weighted) LCS by the row-wise DP dp[i][j] = max(dp[i-1][j], dp[i][j-1], dp[i-1][j-1]+m)."""
+    prev = np.zeros(match.shape[1] + 1)
+    for i in range(match.shape[0]):
+        cand = np.maximum(prev[1:], prev[:-1] + match[i])
+        prev = np.concatenate([[0.0], np.maximum.accumulate(cand)])
+    return float(prev[-1])
+
+
+def correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray, float]:
+    """Row assignment maximising row similarity; returns rows of a, rows of b, spatial %."""
+    ca, cb = _combined(a.cells), _combined(b.cells)
+    psi = np.array([[row_similarity(ra, rb) for rb in cb] for ra in ca]).reshape(len(ca), len(cb))
+    same_role = np.array([[x == y for y in b.rows] for x in a.rows], float).reshape(psi.shape)
+    # ties in row similarity are broken in favour of rows with the same role pair
+    ra, rb = linear_sum_assignment(psi + 1e-3 * same_role, maximize=True)
+    spatial = float(psi[ra, rb].sum()) / max(len(ca), len(cb), 1)
+    return ra, rb, spatial
+
+
+def lcs_details(a: Encoded, b: Encoded, soft: bool = False) -> dict[str, float]:
+    if a.key > b.key:  # canonical order: the measure is symmetric by construction
+        a, b = b, a
+    if a.cells.size == 0 or b.cells.size == 0:
+        return {"spatial": 0.0, "temporal": 0.0, "similarity": 0.0}
+    ra, rb, spatial = correspondence(a, b)
+    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
+    equal = ka[:, :, None, :] == kb[:, None, :, :]  # (m, Ca, Cb, blocks)
+    match = equal.mean(axis=(0, 3)) if soft else equal.all(axis=(0, 3)).astype(float)
+    coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
+    temporal = 100.0 * lcs_length(match) / max(ka.shape[1], kb.shape[1]) * coverage
+    return {"spatial": spatial, "temporal": temporal, "similarity": temporal}
+
+
+def lcs(a: Encoded, b: Encoded) -> float:
+    return lcs_details(a, b)["similarity"]
+
+
+def lcs_soft(a: Encoded, b: Encoded) -> float:
+    return lcs_details(a, b, soft=True)["similarity"]
+
+
+def padded(a: Encoded, b: Encoded) -> float:
+    """100 * (1 - mean cell mismatch) over the union of role rows, shorter chain padded."""
+    labels = sorted(set(a.rows) | set(b.rows))
+    n_c = max(a.cells.shape[1], b.cells.shape[1])
+    if not labels or n_c == 0:
+        return 0.0
+
+    def grid(e: Encoded) -> np.ndarray:
+        out = np.full((len(labels), n_c, e.cells.shape[2]), -1, np.int16)
+        if e.cells.shape[1]:
+            pad = np.concatenate(
+                [e.cells, np.repeat(e.cells[:, -1:], n_c - e.cells.shape[1], axis=1)], axis=1
+            )
+            for r, lab in enumerate(e.rows):
+                out[labels.index(lab)] = pad[r]
+        return out
+
+    ga, gb = grid(a), grid(b)
+    return 100.0 * (1.0 - float(np.mean(ga != gb)))
+
+
+SIMILARITIES: dict[str, Callable[[Encoded, Encoded], float]] = {
+    "lcs": lcs,
+    "lcs_soft": lcs_soft,
+    "padded": padded,
+}
+
+
+def similarity(
+    a: dict[str, Any],
+    b: dict[str, Any],
+    method: str = "lcs",
+    blocks: Sequence[str] = BLOCK_NAMES,
+) -> float:
+    """Similarity of two ESEC dicts in percent."""
+    return SIMILARITIES[method](encode(a, blocks), encode(b, blocks))
+
+
+def similarity_matrix(
+    esecs: Sequence[dict[str, Any]],
+    method: str = "lcs",
+    blocks: Sequence[str] = BLOCK_NAMES,
+    others: Sequence[dict[str, Any]] | None = None,
+) -> np.ndarray:
+    """All pairwise similarities (square and symmetric when `others` is None)."""
+    fn = SIMILARITIES[method]
+    enc = [encode(e, blocks) for e in esecs]
+    if others is not None:
+        enc_b = [encode(e, blocks) for e in others]
+        return np.array([[fn(x, y) for y in enc_b] for x in enc]).reshape(len(enc), len(enc_b))
+    n = len(enc)
+    out = np.eye(n) * 100.0
+    for i in range(n):
+        for j in range(i + 1, n):
+            out[i, j] = out[j, i] = fn(enc[i], enc[j])
+    for i in range(n):
+        out[i, i] = fn(enc[i], enc[i])
+    return out
