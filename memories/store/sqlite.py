@@ -207,6 +207,8 @@ class SQLiteStore(Store):
                 values = list(values)
                 sql += f" AND {column} IN ({','.join('?' * len(values))})"
                 args += values
+        if t_min is not None or t_max is not None:
+            sql += " AND start IS NOT NULL"  # an item without a time has no interval to intersect
         if t_max is not None:
             sql += " AND start <= ?"
             args.append(t_max)
