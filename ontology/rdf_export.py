@@ -173,7 +173,10 @@ class _Builder:
                 if a and b:
                     rel = allen.relation((a["time"], a["time"]), (b["time"], b["time"]))
                     self.add(self.iri(a["id"]), FE[allen.PROPERTY_NAMES[rel]], self.iri(b["id"]))
-            if it.get("start") is not None and it.get("end") is not None:
+            a, b = by_id.get(it["starter"]), by_id.get(it.get("stopper") or "")
+            if a and b:  # begin = starter's time, end = stopper's time (the TBox wants > 0)
+                self.add(s, FE.duration, _num(b["time"] - a["time"]))
+            elif it.get("start") is not None and it.get("end") is not None:
                 self.add(s, FE.duration, _num(it["end"] - it["start"]))
 
     def motions(self, mots: list[Item]) -> None:
