@@ -1,0 +1,302 @@
+"""`POST /query` (the JSON query language), `GET /query/examples`, `POST /sparql`.
+
+The query body is validated here with pydantic, so a bad query is a 422 problem+json whose
+`errors` point into the body (`/find/actions/during`); `memories.query.language` then runs on a
+plain dict. Window, time and memory members use plain validators so that pydantic's union-member
+tags never leak into the pointers.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict, Field, PlainValidator, ValidationError, WithJsonSchema, model_validator
+
+from memories.query import examples as query_examples
+from memories.query import language, sparql
+from memories.validation import loads, pointer
+from service.deps import require_memory
+from service.problems import Problem
+from service.routes.poses import memory_key, pose_service
+
+#: worker processes answering SPARQL queries side by side
+SPARQL_WORKERS = 2
+SPARQL_RESULTS = "application/sparql-results+json"
+SPARQL_QUERY = "application/sparql-query"
+
+router = APIRouter(tags=["query"])
+
+
+# ------------------------------------------------------------------------------ value types
+def _number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def window(value: Any) -> list[float] | str:
+    """`[start, end]` seconds (end not before start), or the id of an entity whose interval to use."""
+    if isinstance(value, str) and value:
+        return value
+    if isinstance(value, list | tuple) and len(value) == 2 and all(_number(x) for x in value):
+        a, b = float(value[0]), float(value[1])
+        if b < a:
+            raise ValueError("the window ends before it starts")
+        return [a, b]
+    raise ValueError("expected [start, end] in seconds or an entity id")
+
+
+def at_value(value: Any) -> str | float | dict[str, Any]:
+    """`start`, `end`, seconds, or `{"offset": s, "from": "start"|"end"}`."""
+    if value in ("start", "end"):
+        return value
+    if _number(value):
+        return float(value)
+    if isinstance(value, dict) and set(value) <= {"offset", "from"} and _number(value.get("offset", 0.0)):
+        anchor = value.get("from", "start")
+        if anchor in ("start", "end"):
+            return {"offset": float(value.get("offset", 0.0)), "from": anchor}
+    raise ValueError('expected "start", "end", seconds, or {"offset": seconds, "from": "start"|"end"}')
+
+
+def memory_value(value: Any) -> str | list[str]:
+    if isinstance(value, str) and value:
+        return value
+    if isinstance(value, list) and value and all(isinstance(x, str) and x for x in value):
+        return value
+    raise ValueError("expected a memory id or a non-empty list of ids")
+
+
+WindowT = Annotated[
+    list[float] | str,
+    PlainValidator(window),
+    WithJsonSchema({"oneOf": [{"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
+                              {"type": "string", "description": "an entity id: its interval"}]}),
+]
+AtT = Annotated[
+    str | float | dict[str, Any],
+    PlainValidator(at_value),
+    WithJsonSchema({"oneOf": [{"enum": ["start", "end"]}, {"type": "number"},
+                              {"type": "object", "properties": {"offset": {"type": "number"},
+                                                                "from": {"enum": ["start", "end"]}}}]}),
+]
+MemoryT = Annotated[
+    str | list[str],
+    PlainValidator(memory_value),
+    WithJsonSchema({"oneOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}]}),
+]
+Ids = str | list[str]
+Interpolation = Literal["linear", "step"]
+
+
+# ------------------------------------------------------------------------------ the query
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class NarrativeFilter(_Strict):
+    type: str | None = Field(None, description="ontology class; subclasses match too")
+    status: Literal["succeeded", "failed", "active", "cancelled"] | None = None
+    object: str | None = Field(None, description="object id or type involved")
+    role: str | None = Field(None, description="a participant plays this role (with `object`: that object)")
+    during: WindowT | None = Field(None, description="holds during: the item covers the window")
+    occurs: WindowT | None = Field(None, description="occurs during: the item intersects the window")
+    within: WindowT | None = Field(None, description="the item lies inside the window")
+    parent: str | None = Field(None, description="direct sub-items of this action")
+    descendant_of: str | None = Field(None, description="sub-items at any depth of this action")
+    top_level: bool | None = Field(None, description="true: only items without a parent action")
+    id: Ids | None = None
+
+
+class ObjectFilter(_Strict):
+    type: str | None = None
+    part_of: str | None = Field(None, description="parts (at any depth) of this object")
+    id: Ids | None = None
+
+
+class FailureFilter(_Strict):
+    type: str | None = Field(None, description="failure class; subclasses match too")
+    object: str | None = Field(None, description="the failed action involves this object id or type")
+    during: WindowT | None = None
+    occurs: WindowT | None = None
+    within: WindowT | None = None
+    parent: str | None = Field(None, description="failures of this action")
+    descendant_of: str | None = Field(None, description="failures of this action or its sub-actions")
+    id: Ids | None = None
+
+
+class Find(_Strict):
+    actions: NarrativeFilter | None = None
+    activities: NarrativeFilter | None = None
+    events: NarrativeFilter | None = None
+    situations: NarrativeFilter | None = None
+    motions: NarrativeFilter | None = None
+    reasoning: NarrativeFilter | None = None
+    annotations: NarrativeFilter | None = None
+    objects: ObjectFilter | None = None
+    failures: FailureFilter | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> Find:
+        if not self.model_fields_set:
+            raise ValueError(f"name at least one of {', '.join(language.WHATS)}")
+        return self
+
+
+class PoseSpec(_Strict):
+    frame: str | None = Field(None, description="frame name or object id (its `frame`)")
+    participants: str | None = Field(None, description='"*" or a role: one row per such participant, posed')
+    relative_to: str | None = Field(None, description="frame name or object id; default: the frame's root")
+    interpolation: Interpolation = "linear"
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> PoseSpec:
+        if (self.frame is None) == (self.participants is None):
+            raise ValueError("give exactly one of `frame` and `participants`")
+        return self
+
+
+class TrajectorySpec(_Strict):
+    frame: str
+    relative_to: str | None = None
+    rate: float | None = Field(None, gt=0, description="resample at this many Hz")
+    interpolation: Interpolation = "linear"
+
+
+class QueryModel(_Strict):
+    memory: MemoryT | None = Field(None, description="memory id or ids; omitted: every memory")
+    find: Find
+    at: AtT | None = None
+    pose: PoseSpec | None = None
+    trajectory: TrajectorySpec | None = None
+    aggregate: Literal[tuple(language.AGGREGATES)] | None = None  # type: ignore[valid-type]
+    group_by: Literal[tuple(language.GROUP_KEYS)] | None = None  # type: ignore[valid-type]
+    offset: int = Field(0, ge=0)
+    limit: int = Field(language.DEFAULT_LIMIT, ge=1, le=100_000)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> QueryModel:
+        if self.pose is not None and self.at is None:
+            raise ValueError("`pose` needs `at`: the time on each row to look the pose up at")
+        if self.group_by is not None and self.aggregate is None:
+            raise ValueError("`group_by` needs `aggregate`")
+        return self
+
+
+def error_pointer(loc: tuple[Any, ...]) -> str:
+    """JSON pointer of a pydantic error; a model-level error points at the model's member."""
+    return pointer(*loc) if loc else ""
+
+
+def parse_query(body: Any) -> dict[str, Any]:
+    """The validated query as a plain dict, or a 422 problem with one pointer per error."""
+    try:
+        model = QueryModel.model_validate(body)
+    except ValidationError as exc:
+        errors = [{"pointer": error_pointer(e["loc"]), "detail": _message(e)} for e in exc.errors()]
+        raise Problem(
+            422, "Invalid query", "; ".join(f"{e['pointer'] or '/'}: {e['detail']}" for e in errors), errors=errors
+        ) from None
+    return model.model_dump(exclude_none=True, by_alias=True)
+
+
+def _message(error: dict[str, Any]) -> str:
+    msg = str(error["msg"])
+    return msg.removeprefix("Value error, ")
+
+
+# ------------------------------------------------------------------------------ routes
+@router.post("/query", summary="Run a JSON query (see memories/QUERY.md)")
+async def post_query(request: Request) -> dict[str, Any]:
+    query = parse_query(loads(await request.body()))
+    app, store = request.app, request.app.state.store
+
+    def answer() -> dict[str, Any]:
+        try:
+            return language.run(store, query, lambda memory_id: pose_service(app, store, memory_id))
+        except language.QueryError as exc:
+            errors = [{"pointer": exc.pointer, "detail": exc.detail}]
+            raise Problem(422, "Invalid query", str(exc), errors=errors) from None
+
+    return await run_in_threadpool(answer)
+
+
+@router.get("/query/examples", summary="The example queries of QUERY.md")
+def get_examples() -> list[dict[str, Any]]:
+    return [{k: e[k] for k in ("title", "question", "language", "query")} for e in query_examples.load()]
+
+
+# ------------------------------------------------------------------------------ SPARQL
+class SparqlBody(_Strict):
+    memory: str = Field(min_length=1)
+    query: str = Field(min_length=1, description="a SPARQL 1.1 SELECT or ASK query")
+
+
+_POOL_LOCK = threading.Lock()
+
+
+def sparql_pool(app: FastAPI) -> sparql.SparqlPool:
+    """The app's SPARQL workers, started on first use (`close_sparql` stops them)."""
+    with _POOL_LOCK:
+        pool = getattr(app.state, "sparql_pool", None)
+        if pool is None:
+            pool = app.state.sparql_pool = sparql.SparqlPool(SPARQL_WORKERS)
+    return pool
+
+
+def close_sparql(app: FastAPI) -> None:
+    """Stop the app's SPARQL worker processes (for the app's shutdown)."""
+    pool = getattr(app.state, "sparql_pool", None)
+    if pool is not None:
+        pool.close()
+
+
+async def sparql_request(request: Request) -> tuple[str, str]:
+    """(memory id, query text) from a JSON body or an `application/sparql-query` body + `?memory=`."""
+    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    raw = await request.body()
+    if media == SPARQL_QUERY:
+        memory = request.query_params.get("memory")
+        if not memory:
+            raise Problem(422, "Invalid request", "name the memory with ?memory=",
+                          errors=[{"pointer": "/query/memory", "detail": "required"}])
+        return memory, raw.decode("utf-8", errors="replace")
+    try:
+        body = SparqlBody.model_validate(loads(raw))
+    except ValidationError as exc:
+        errors = [{"pointer": error_pointer(e["loc"]), "detail": _message(e)} for e in exc.errors()]
+        raise Problem(422, "Invalid request", "; ".join(f"{e['pointer'] or '/'}: {e['detail']}" for e in errors),
+                      errors=errors) from None
+    return body.memory, body.query
+
+
+def sparql_problem(exc: sparql.SparqlError) -> Problem:
+    if isinstance(exc, sparql.SparqlTimeout):
+        return Problem(503, "SPARQL query timed out", exc.detail, timeout=exc.seconds,
+                       errors=[{"pointer": "/query", "detail": "too slow; narrow the query"}])
+    if isinstance(exc, sparql.SparqlRefused | sparql.SparqlSyntaxError):
+        title = "Query refused" if isinstance(exc, sparql.SparqlRefused) else "Invalid SPARQL"
+        return Problem(400, title, exc.detail, errors=[{"pointer": "/query", "detail": exc.detail}])
+    return Problem(503, "SPARQL unavailable", exc.detail)
+
+
+@router.post(
+    "/sparql",
+    summary="SPARQL 1.1 SELECT/ASK over one memory's knowledge graph (read-only, time-limited)",
+    response_class=JSONResponse,
+)
+async def post_sparql(request: Request) -> JSONResponse:
+    memory_id, text = await sparql_request(request)
+    store, app = request.app.state.store, request.app
+    timeout = request.app.state.settings.sparql_timeout
+
+    def answer() -> dict[str, Any]:
+        key = memory_key(require_memory(store, memory_id))
+        try:
+            return sparql.run(sparql_pool(app), store, memory_id, key, text, timeout)
+        except sparql.SparqlError as exc:
+            raise sparql_problem(exc) from None
+
+    return JSONResponse(await run_in_threadpool(answer), media_type=SPARQL_RESULTS)
