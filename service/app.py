@@ -18,6 +18,8 @@ ROUTERS = (
     "service.routes.health",
     "service.routes.memories",
     "service.routes.narrative",
+    "service.routes.poses",
+    "service.routes.query",
     "service.routes.analytics",
 )
 
