@@ -202,44 +202,76 @@ def intersection_length(a: Sequence[Interval], b: Sequence[Interval]) -> float:
 # ----------------------------------------------------------------------------- reasoning
 def attribute_task(
     task: dict[str, Any], by_id: Mapping[str, dict], actions: Sequence[dict], depth: Mapping[str, int], clip: Interval
-) -> dict[str, Any] | None:
-    """The one action a reasoning task counts for (rules 1-3 of the module docstring)."""
+) -> tuple[dict[str, Any] | None, str | None]:
+    """The one action a reasoning task counts for, and which rule (module docstring) chose it."""
     linked = by_id.get(task.get("action") or "")
     if linked is not None:
-        return linked
+        return linked, "linked"
     t_span = span(task, clip)
     if t_span is None:
-        return None
+        return None, None
     t0 = t_span[0]
     running = [a for a in actions if (s := span(a, clip)) is not None and s[0] <= t0 <= s[1]]
     if running:
-        return max(running, key=lambda a: (depth.get(a.get("id"), 0), a["start"]))
+        return max(running, key=lambda a: (depth.get(a.get("id"), 0), a["start"])), "running"
     best, best_overlap = None, 0.0
     for a in actions:
         s = span(a, clip)
         if s is not None and (ov := min(s[1], t_span[1]) - max(s[0], t_span[0])) > best_overlap:
             best, best_overlap = a, ov
-    return best
+    return best, ("overlap" if best is not None else None)
 
 
-def reasoning_matrix(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> dict[str, Any]:
-    """Action type × reasoning-task type counts (Fig. 3), plus tasks no action covers."""
-    pairs: Counter[tuple[str, str]] = Counter()
-    unattributed: Counter[str] = Counter()
+def reasoning_rows(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> list[dict[str, Any]]:
+    """Every reasoning task with the action it counts for and the rule that chose it."""
+    out = []
     for mid, tasks in reasoning.items():
         acts = [a for a in actions.get(mid, ()) if a.get("start") is not None]
         by_id = {a["id"]: a for a in acts if a.get("id")}
         depth = depths(acts)
         clip = spans.get(mid, (float("-inf"), float("inf")))
         for task in tasks:
-            action = attribute_task(task, by_id, acts, depth, clip)
-            if action is None:
-                unattributed[task.get("type")] += 1
-            else:
-                pairs[(action.get("type"), task.get("type"))] += 1
+            action, rule = attribute_task(task, by_id, acts, depth, clip)
+            out.append(
+                {
+                    "memory": mid,
+                    "task": task.get("id"),
+                    "task_type": task.get("type"),
+                    "start": task.get("start"),
+                    "end": task.get("end"),
+                    "action": action.get("id") if action else None,
+                    "action_type": action.get("type") if action else None,
+                    "rule": rule,
+                }
+            )
+    return out
+
+
+def reasoning_matrix(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> dict[str, Any]:
+    """Action type × reasoning-task type counts (Fig. 3), plus tasks no action covers."""
+    rows = reasoning_rows(actions, reasoning, spans)
+    pairs = Counter((r["action_type"], r["task_type"]) for r in rows if r["action"] is not None)
+    unattributed = Counter(r["task_type"] for r in rows if r["action"] is None)
     out = Matrix.from_pairs(pairs).as_dict()
     out["unattributed"] = dict(sorted(unattributed.items()))
     return out
+
+
+def tasks_in_cell(
+    actions: Items,
+    reasoning: Items,
+    spans: Mapping[str, Interval],
+    action_type: str | None = None,
+    task_type: str | None = None,
+) -> list[dict[str, Any]]:
+    """The reasoning tasks behind one cell (either label None = the whole row/column)."""
+    return [
+        r
+        for r in reasoning_rows(actions, reasoning, spans)
+        if r["action"] is not None
+        and (action_type is None or r["action_type"] == action_type)
+        and (task_type is None or r["task_type"] == task_type)
+    ]
 
 
 # ----------------------------------------------------------------------------- summary
@@ -300,6 +332,13 @@ def timeline_item(kind: str, item: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def timeline(store: Store, memory_id: str) -> dict[str, list[dict[str, Any]]]:
-    """Every interval-bearing kind of one memory, trimmed for drawing."""
-    return {kind: [timeline_item(kind, i) for i in store.items(memory_id, kind)] for kind in TIMELINE_KINDS}
+def timeline(store: Store, memory_id: str) -> dict[str, Any]:
+    """Every interval-bearing kind of one memory, trimmed for drawing, and which actions have an ESEC."""
+    out: dict[str, Any] = {k: [timeline_item(k, i) for i in store.items(memory_id, k)] for k in TIMELINE_KINDS}
+    out["esec_actions"] = sorted({e["action"] for e in store.items(memory_id, "esec") if e.get("action")})
+    return out
+
+
+def esec_chains(store: Store, memory_id: str, action: str | None = None) -> list[dict[str, Any]]:
+    """Stored ESEC items of one memory: of one action, or the whole-memory chain when action is None."""
+    return [e for e in store.items(memory_id, "esec") if e.get("action") == action]

@@ -21,6 +21,7 @@ ROUTERS = (
     "service.routes.poses",
     "service.routes.query",
     "service.routes.analytics",
+    "service.routes.ui",
 )
 
 

@@ -59,6 +59,21 @@ def reasoning(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     return {**out, "memories": ids}
 
 
+@router.get("/reasoning/cell", summary="The reasoning tasks behind one cell (or row/column) of the matrix")
+def reasoning_cell(
+    store: StoreDep, memory: MemoryParam = None, action_type: str | None = None, task_type: str | None = None
+) -> dict[str, Any]:
+    ids = selected(store, memory)
+    rows = analytics.tasks_in_cell(
+        analytics.load_items(store, ids, "actions"),
+        analytics.load_items(store, ids, "reasoning"),
+        analytics.memory_spans(store, ids),
+        action_type,
+        task_type,
+    )
+    return {"action_type": action_type, "task_type": task_type, "items": rows, "total": len(rows)}
+
+
 @router.get("/summary", summary="Reasoning tasks vs actions: counts and time")
 def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     ids = selected(store, memory)
@@ -76,3 +91,10 @@ def timeline(memory_id: str, store: StoreDep) -> dict[str, Any]:
         "memory": {k: head.get(k) for k in ("id", "name", "agent", "environment", "start", "end", "time_origin")},
         **analytics.timeline(store, memory_id),
     }
+
+
+@router.get("/memories/{memory_id}/esec", summary="Stored ESEC chains of one action (or of the whole memory)")
+def esec(memory_id: str, store: StoreDep, action: str | None = None) -> dict[str, Any]:
+    require_memory(store, memory_id)
+    items = analytics.esec_chains(store, memory_id, action)
+    return {"memory": memory_id, "action": action, "items": items, "total": len(items)}

@@ -1,0 +1,107 @@
+"""Dashboards under `/ui/`: Jinja2 page shells, plain-JS behaviour, Plotly from its own package.
+
+Pages are thin server-rendered shells; their scripts fetch the REST API (`/memories`,
+`/analytics/*`, and the pose, ESEC and query endpoints when the server has them — discovered from
+`/openapi.json`, so a missing endpoint shows a message instead of a failed request). Nothing is
+fetched from the internet: Plotly's minified bundle is served straight from the installed
+`plotly` package.
+"""
+
+from __future__ import annotations
+
+import mimetypes
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, Request
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from service.deps import StoreDep, require_memory
+from service.problems import Problem
+
+router = APIRouter(prefix="/ui", tags=["ui"], include_in_schema=False)
+
+HERE = Path(__file__).resolve().parent.parent
+STATIC = HERE / "static"
+templates = Jinja2Templates(directory=str(HERE / "templates"))
+
+#: nav entries: (path, label)
+NAV = (
+    ("/ui/memories", "Memories"),
+    ("/ui/errors", "Errors"),
+    ("/ui/reasoning", "Reasoning"),
+    ("/ui/summary", "Summary"),
+    ("/ui/query", "Query"),
+)
+
+
+@cache
+def plotly_bundle() -> Path:
+    """Plotly's minified bundle as shipped inside the Python package (no CDN, no copy)."""
+    import plotly
+
+    path = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+    if not path.is_file():
+        raise Problem(404, "Plotly bundle missing", f"{path} is not installed")
+    return path
+
+
+def page(request: Request, template: str, title: str, **context: Any) -> HTMLResponse:
+    memory = ",".join(m for v in request.query_params.getlist("memory") for m in v.split(",") if m)
+    return templates.TemplateResponse(
+        request, template, {"title": title, "nav": NAV, "path": request.url.path, "memory": memory, **context}
+    )
+
+
+@router.get("", response_class=RedirectResponse)
+@router.get("/", response_class=RedirectResponse)
+def index() -> RedirectResponse:
+    return RedirectResponse("/ui/memories", status_code=307)
+
+
+@router.get("/memories", response_class=HTMLResponse)
+def memories_page(request: Request) -> HTMLResponse:
+    return page(request, "memories.html", "Memories")
+
+
+@router.get("/errors", response_class=HTMLResponse)
+def errors_page(request: Request) -> HTMLResponse:
+    return page(request, "matrix.html", "Action × error co-occurrence", kind="errors")
+
+
+@router.get("/reasoning", response_class=HTMLResponse)
+def reasoning_page(request: Request) -> HTMLResponse:
+    return page(request, "matrix.html", "Action × reasoning task", kind="reasoning")
+
+
+@router.get("/summary", response_class=HTMLResponse)
+def summary_page(request: Request) -> HTMLResponse:
+    return page(request, "summary.html", "Time and frequency")
+
+
+@router.get("/query", response_class=HTMLResponse)
+def query_page(request: Request) -> HTMLResponse:
+    return page(request, "query.html", "Query console")
+
+
+@router.get("/memories/{memory_id}", response_class=HTMLResponse)
+def memory_page(request: Request, memory_id: str, store: StoreDep) -> HTMLResponse:
+    head = require_memory(store, memory_id)
+    return page(request, "memory.html", head.get("name") or memory_id, memory_id=memory_id)
+
+
+@router.get("/static/vendor/plotly.min.js")
+def plotly_js() -> FileResponse:
+    return FileResponse(plotly_bundle(), media_type="text/javascript", headers={"Cache-Control": "max-age=86400"})
+
+
+@router.get("/static/{name:path}")
+def static(name: str) -> Response:
+    """Files under `service/static/`, never outside it."""
+    path = (STATIC / name).resolve()
+    if not path.is_file() or STATIC not in path.parents:
+        raise Problem(404, "Not found", f"no static file {name!r}")
+    media = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+    return FileResponse(path, media_type=media, headers={"Cache-Control": "no-cache"})

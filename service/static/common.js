@@ -1,0 +1,134 @@
+/* Shared helpers for the robomemory dashboards: fetch with problem+json, DOM building, formats. */
+"use strict";
+
+const RM = (() => {
+  let capabilities = null;
+
+  /** GET/POST JSON; never throws for HTTP errors: {ok, status, data, problem}. */
+  async function fetchJSON(url, options = {}) {
+    let response;
+    try {
+      response = await fetch(url, options);
+    } catch (err) {
+      return { ok: false, status: 0, data: null, problem: { title: "Network error", detail: String(err) } };
+    }
+    const type = response.headers.get("content-type") || "";
+    let body = null;
+    if (type.includes("json")) {
+      try { body = await response.json(); } catch (err) { body = null; }
+    } else {
+      body = await response.text();
+    }
+    if (response.ok) return { ok: true, status: response.status, data: body, problem: null };
+    const problem = body && typeof body === "object" ? body : { title: response.statusText, detail: String(body || "") };
+    return { ok: false, status: response.status, data: null, problem };
+  }
+
+  /** The server's route templates (from /openapi.json), normalised to `{}` placeholders. */
+  async function routes() {
+    if (capabilities) return capabilities;
+    const r = await fetchJSON("/openapi.json");
+    const paths = r.ok && r.data && r.data.paths ? r.data.paths : {};
+    capabilities = new Map();
+    for (const [path, ops] of Object.entries(paths)) capabilities.set(path.replace(/\{[^}]+\}/g, "{}"), ops);
+    return capabilities;
+  }
+
+  /** Does the server answer `method` on a route template like `/memories/{}/trajectory`? */
+  async function has(template, method = "get") {
+    const ops = (await routes()).get(template);
+    return Boolean(ops && ops[method]);
+  }
+
+  async function operation(template, method) {
+    const ops = (await routes()).get(template);
+    return ops ? ops[method] : undefined;
+  }
+
+  /** el("td", {class: "num"}, "3") — attributes, then children (strings or nodes). */
+  function el(tag, attrs = {}, ...children) {
+    const node = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs || {})) {
+      if (v === null || v === undefined || v === false) continue;
+      if (k === "dataset") Object.assign(node.dataset, v);
+      else if (k.startsWith("on") && typeof v === "function") node.addEventListener(k.slice(2), v);
+      else node.setAttribute(k, v === true ? "" : String(v));
+    }
+    for (const c of children.flat()) {
+      if (c === null || c === undefined || c === false) continue;
+      node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+    }
+    return node;
+  }
+
+  /** Show a message in a status box; kind: info | warn | error | ok; empty text hides it. */
+  function say(target, text, kind = "info") {
+    const node = typeof target === "string" ? document.getElementById(target) : target;
+    if (!node) return;
+    node.className = `status ${kind}`;
+    node.textContent = text || "";
+  }
+
+  function problemText(problem) {
+    if (!problem) return "unknown error";
+    return [problem.title, problem.detail].filter(Boolean).join(": ");
+  }
+
+  /** Memory ids of the page: `?memory=a,b&memory=c` -> ["a", "b", "c"]. */
+  function memoryIds() {
+    const params = new URLSearchParams(location.search);
+    return params.getAll("memory").flatMap((v) => v.split(",")).map((s) => s.trim()).filter(Boolean);
+  }
+
+  function query(params) {
+    const q = new URLSearchParams();
+    for (const [k, v] of Object.entries(params)) {
+      if (Array.isArray(v)) v.forEach((x) => q.append(k, x));
+      else if (v !== null && v !== undefined && v !== "") q.append(k, v);
+    }
+    const s = q.toString();
+    return s ? `?${s}` : "";
+  }
+
+  /** Times over 1e8 s are Unix stamps (shown as UTC); smaller ones are episode seconds. */
+  function fmtTime(t) {
+    if (t === null || t === undefined) return "–";
+    if (Math.abs(t) > 1e8) return new Date(t * 1000).toISOString().replace("T", " ").replace(".000Z", "Z");
+    return `${fmtNum(t)} s`;
+  }
+
+  function fmtNum(x, digits = 3) {
+    if (x === null || x === undefined) return "–";
+    if (Number.isInteger(x)) return x.toLocaleString("en");
+    return Number(x).toLocaleString("en", { maximumFractionDigits: digits });
+  }
+
+  function fmtSeconds(s) {
+    if (s === null || s === undefined) return "–";
+    if (s >= 3600) return `${fmtNum(s / 3600, 2)} h`;
+    return `${fmtNum(s, 2)} s`;
+  }
+
+  /** Wire a "memories" selection form to reload the page with ?memory=. */
+  function selectionForm(formId = "selection") {
+    const form = document.getElementById(formId);
+    if (!form) return;
+    form.addEventListener("submit", (ev) => {
+      ev.preventDefault();
+      const ids = form.elements.memory.value.split(",").map((s) => s.trim()).filter(Boolean);
+      location.search = ids.length ? query({ memory: ids.join(",") }) : "";
+    });
+  }
+
+  function scopeText(ids) {
+    return ids.length ? `${ids.length} memor${ids.length === 1 ? "y" : "ies"}: ${ids.join(", ")}` : "all memories";
+  }
+
+  const PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"];
+  const PLOTLY_CONFIG = { responsive: true, displaylogo: false };
+
+  return {
+    fetchJSON, routes, has, operation, el, say, problemText, memoryIds, query,
+    fmtTime, fmtNum, fmtSeconds, selectionForm, scopeText, PALETTE, PLOTLY_CONFIG,
+  };
+})();

@@ -1,0 +1,349 @@
+/* Memory view: Gantt timeline, action hierarchy by success, trajectory with action boundaries, ESEC. */
+"use strict";
+
+(() => {
+  const MEMORY = document.getElementById("main").dataset.memoryId;
+  const ENC = encodeURIComponent(MEMORY);
+  const STATUS = {
+    succeeded: { icon: "✓", color: "#0072B2" },
+    failed: { icon: "✗", color: "#D55E00" },
+    active: { icon: "…", color: "#E69F00" },
+    cancelled: { icon: "⊘", color: "#6b6b6b" },
+  };
+  const LANES = [
+    ["actions", "action"], ["activities", "activity"], ["motions", "motion"], ["derived_motions", "derived motion"],
+    ["situations", "situation"], ["reasoning", "reasoning"],
+  ];
+  const KIND_COLORS = {
+    activities: "#009E73", motions: "#CC79A7", derived_motions: "#56B4E9", situations: "#F0E442", reasoning: "#E69F00",
+  };
+
+  let head = null;
+  let data = null;
+  let t0 = 0;
+  let tEnd = 0;
+  let byId = new Map();
+  let children = new Map();
+  let selectedId = null;
+
+  const rel = (t) => (t === null || t === undefined ? null : t - t0);
+  const fmtRel = (t) => (t === null || t === undefined ? "–" : `${RM.fmtNum(t - t0, 2)} s`);
+
+  // ------------------------------------------------------------------ timeline
+  function lane(kindLabel, type) { return `${kindLabel}: ${type}`; }
+
+  function barTrace(kind, kindLabel, name, items, color, minWidth) {
+    const timed = items.filter((i) => i.start !== null && i.start !== undefined);
+    return {
+      type: "bar", orientation: "h", name, base: timed.map((i) => rel(i.start)),
+      x: timed.map((i) => Math.max((i.end ?? tEnd) - i.start, minWidth)), y: timed.map((i) => lane(kindLabel, i.type)),
+      customdata: timed.map((i) => (kind === "actions" ? i.id : "")),
+      text: timed.map((i) => `${i.id}<br>${i.type}${i.status ? ` (${i.status})` : ""}<br>${fmtRel(i.start)} – ${fmtRel(i.end ?? tEnd)}`),
+      hovertemplate: "%{text}<extra></extra>", textposition: "none", opacity: kind === "actions" ? 0.9 : 0.75,
+      marker: {
+        color: typeof color === "function" ? timed.map(color) : color,
+        line: { width: 0.5, color: "#333" },
+        pattern: kind === "actions" ? { shape: timed.map((i) => (i.status === "failed" ? "/" : "")), fgcolor: "#fff", size: 6 } : undefined,
+      },
+    };
+  }
+
+  function pointTrace(name, points, symbol, color) {
+    return {
+      type: "scatter", mode: "markers", name, x: points.map((p) => rel(p.time)), y: points.map((p) => p.lane),
+      text: points.map((p) => p.text), hovertemplate: "%{text}<extra></extra>", customdata: points.map((p) => p.action || ""),
+      marker: { symbol, size: 9, color, line: { width: 1, color: "#000" } },
+    };
+  }
+
+  function drawGantt() {
+    const div = document.getElementById("gantt");
+    const minWidth = Math.max((tEnd - t0) * 0.002, 1e-3);
+    const traces = [];
+    const lanes = [];
+    const addLanes = (names) => names.forEach((n) => { if (!lanes.includes(n)) lanes.push(n); });
+    for (const [kind, label] of LANES) {
+      const items = data[kind] || [];
+      if (!items.length) continue;
+      const sorted = [...items].sort((a, b) => (a.start ?? 0) - (b.start ?? 0));
+      addLanes(sorted.map((i) => lane(label, i.type)));
+      const color = kind === "actions" ? (i) => (STATUS[i.status] || STATUS.succeeded).color : KIND_COLORS[kind];
+      traces.push(barTrace(kind, label, kind === "actions" ? "action (✓ blue, ✗ hatched vermillion)" : label, items, color, minWidth));
+    }
+    const events = (data.events || []).map((e) => ({ time: e.time, lane: lane("event", e.type), text: `${e.id}<br>${e.type} ${(e.objects || []).join(" – ")}<br>${fmtRel(e.time)}` }));
+    const failures = (data.actions || []).flatMap((a) => (a.failures || []).map((f) => ({
+      time: f.time, lane: lane("failure", f.type), action: a.id, text: `${f.id}: ${f.type}<br>of ${a.id} (${a.type})<br>${fmtRel(f.time)}`,
+    })));
+    addLanes(events.map((p) => p.lane));
+    addLanes(failures.map((p) => p.lane));
+    if (events.length) traces.push(pointTrace("event", events, "diamond", "#000"));
+    if (failures.length) traces.push(pointTrace("failure", failures, "x-thin-open", "#D55E00"));
+    if (!traces.length) {
+      div.replaceChildren(RM.el("p", { class: "status warn" }, "This memory has no timed items to draw."));
+      return;
+    }
+    const layout = {
+      barmode: "overlay", height: Math.min(140 + 22 * lanes.length, 2400), margin: { t: 10, l: 10, r: 10, b: 40 },
+      xaxis: { title: { text: "seconds from start" }, range: [0, Math.max(tEnd - t0, minWidth)] },
+      yaxis: { automargin: true, type: "category", categoryorder: "array", categoryarray: lanes, autorange: "reversed", fixedrange: true },
+      legend: { orientation: "h", y: 1.02, yanchor: "bottom" }, hovermode: "closest", bargap: 0.25,
+    };
+    Plotly.newPlot(div, traces, layout, RM.PLOTLY_CONFIG);
+    div.on("plotly_click", (ev) => {
+      const id = ev.points && ev.points[0] && ev.points[0].customdata;
+      if (id) location.hash = `action-${encodeURIComponent(id)}`;
+    });
+  }
+
+  // ------------------------------------------------------------------ hierarchy
+  function indexActions() {
+    byId = new Map((data.actions || []).map((a) => [a.id, a]));
+    children = new Map();
+    for (const a of data.actions || []) {
+      const key = a.parent && byId.has(a.parent) ? a.parent : null;
+      if (!children.has(key)) children.set(key, []);
+      children.get(key).push(a);
+    }
+    for (const list of children.values()) list.sort((a, b) => (a.start ?? 0) - (b.start ?? 0));
+  }
+
+  function nodeLabel(a) {
+    const st = STATUS[a.status] ? a.status : "succeeded";
+    const fails = a.failures || [];
+    const esec = (data.esec_actions || []).includes(a.id);
+    return [
+      RM.el("span", { class: `st ${st}`, title: a.status || "" }, `${STATUS[st].icon} `),
+      RM.el("b", {}, a.type), " ",
+      RM.el("span", { class: `st ${st}` }, a.status || ""),
+      RM.el("span", { class: "t" }, `${fmtRel(a.start)} – ${fmtRel(a.end)}`),
+      fails.length ? RM.el("span", { class: "fail" }, `✗ ${fails.map((f) => f.type).join(", ")}`) : null,
+      esec ? RM.el("span", { class: "t" }, "· ESEC") : null,
+    ];
+  }
+
+  function treeNode(a, depth) {
+    const kids = children.get(a.id) || [];
+    const st = STATUS[a.status] ? a.status : "succeeded";
+    const attrs = { id: `action-${a.id}`, "data-id": a.id, "data-status": a.status || "" };
+    if (!kids.length) {
+      return RM.el("li", attrs, RM.el("div", { class: `leaf node ${st}`, tabindex: "0" }, nodeLabel(a)));
+    }
+    const details = RM.el("details", { open: depth < 2 ? true : null },
+      RM.el("summary", { class: `node ${st}` }, nodeLabel(a), RM.el("span", { class: "t" }, `(${kids.length})`)),
+      RM.el("ul", { class: "tree" }, kids.map((k) => treeNode(k, depth + 1))));
+    return RM.el("li", attrs, details);
+  }
+
+  function drawTree() {
+    const box = document.getElementById("tree");
+    const roots = children.get(null) || [];
+    if (!roots.length) { box.replaceChildren(RM.el("p", { class: "hint" }, "No actions in this memory.")); return; }
+    box.replaceChildren(RM.el("ul", { class: "tree", role: "tree" }, roots.map((r) => treeNode(r, 0))));
+    box.addEventListener("click", (ev) => {
+      const li = ev.target.closest("li[data-id]");
+      if (!li || ev.target.closest("summary") && ev.offsetX < 14) return;
+      history.replaceState(null, "", `#action-${encodeURIComponent(li.dataset.id)}`);
+      select(li.dataset.id, false);
+    });
+    box.addEventListener("keydown", (ev) => {
+      const leaf = ev.target.closest(".leaf");
+      if (leaf && (ev.key === "Enter" || ev.key === " ")) { ev.preventDefault(); leaf.click(); }
+    });
+  }
+
+  function openAncestors(id) {
+    let a = byId.get(id);
+    while (a) {
+      const li = document.getElementById(`action-${a.id}`);
+      const details = li && li.querySelector(":scope > details");
+      if (details && a.id !== id) details.open = true;
+      a = a.parent ? byId.get(a.parent) : null;
+    }
+  }
+
+  function setAll(open, filter = () => true) {
+    document.querySelectorAll("#tree details").forEach((d) => { d.open = open && filter(d); });
+  }
+
+  function showFailures() {
+    setAll(false);
+    for (const a of data.actions || []) if (a.status === "failed" || (a.failures || []).length) openAncestors(a.id);
+  }
+
+  // ------------------------------------------------------------------ selection
+  function select(id, scroll = true) {
+    const a = byId.get(id);
+    if (!a) { RM.say("status", `No action ${id} in this memory.`, "warn"); return; }
+    selectedId = id;
+    document.querySelectorAll("#tree .node.selected").forEach((n) => n.classList.remove("selected"));
+    openAncestors(id);
+    const li = document.getElementById(`action-${id}`);
+    const node = li && li.querySelector(":scope > .node, :scope > details > summary");
+    if (node) { node.classList.add("selected"); if (scroll) node.scrollIntoView({ block: "center" }); }
+    const rows = [
+      ["Action", `${a.id} (${a.type})`], ["Status", `${(STATUS[a.status] || STATUS.succeeded).icon} ${a.status || "–"}`],
+      ["Time", `${fmtRel(a.start)} – ${fmtRel(a.end)}`], ["Task", a.task], ["Goal", a.goal],
+      ["Participants", (a.participants || []).join(", ")],
+      ["Failures", (a.failures || []).map((f) => `${f.type} at ${fmtRel(f.time)}${f.handler ? ` → ${f.handler}` : ""}`).join("; ")],
+    ].filter(([, v]) => v);
+    document.getElementById("selected").replaceChildren(RM.el("table", { class: "list", "data-action": id },
+      RM.el("tbody", {}, rows.map(([k, v]) => RM.el("tr", {}, RM.el("th", { scope: "row" }, k), RM.el("td", {}, v))))));
+    document.getElementById("traj-action").disabled = false;
+    loadEsec(id);
+  }
+
+  function onHash() {
+    const m = location.hash.match(/^#action-(.+)$/);
+    if (m) select(decodeURIComponent(m[1]));
+  }
+
+  // ------------------------------------------------------------------ ESEC
+  const BLOCKS = ["touching", "static", "dynamic"];
+
+  /** ESEC chains anywhere in a response: objects with `rows`/`pairs` and block matrices. */
+  function chains(obj, out = []) {
+    if (!obj || typeof obj !== "object" || out.length > 20) return out;
+    if (!Array.isArray(obj) && Array.isArray(obj.rows) && BLOCKS.some((b) => Array.isArray(obj[b]))) { out.push(obj); return out; }
+    for (const v of Array.isArray(obj) ? obj : Object.values(obj)) chains(v, out);
+    return out;
+  }
+
+  function esecTable(chain) {
+    const labels = (chain.rows || []).map((r, i) => {
+      const pair = chain.pairs && chain.pairs[i];
+      return `${Array.isArray(r) ? r.join(",") : r}${pair ? ` (${pair.join(", ")})` : ""}`;
+    });
+    const times = chain.times || [];
+    const body = [];
+    for (const b of BLOCKS.filter((x) => Array.isArray(chain[x]))) {
+      chain[b].forEach((row, i) => body.push(RM.el("tr", {},
+        i === 0 ? RM.el("th", { rowspan: chain[b].length, scope: "rowgroup" }, b) : null,
+        RM.el("th", { scope: "row" }, labels[i] || ""), row.map((s) => RM.el("td", {}, s)))));
+    }
+    const headRow = RM.el("tr", {}, RM.el("th", {}, ""), RM.el("th", {}, "pair \\ t (s)"),
+      (chain[BLOCKS.find((x) => Array.isArray(chain[x]))][0] || []).map((_, c) => RM.el("th", {}, times[c] !== undefined ? RM.fmtNum(times[c] - t0, 2) : c + 1)));
+    return RM.el("div", { class: "scroll" }, RM.el("table", { class: "esec" }, RM.el("thead", {}, headRow), RM.el("tbody", {}, body)));
+  }
+
+  async function loadEsec(id) {
+    const box = document.getElementById("esec");
+    box.replaceChildren();
+    const own = await RM.has("/memories/{}/esec");
+    const url = own ? `/memories/${ENC}/esec${RM.query({ action: id })}` : `/analytics/memories/${ENC}/esec${RM.query({ action: id })}`;
+    if (!own && !(data.esec_actions || []).includes(id)) { RM.say("esec-status", "No ESEC for this action (it needs object geometry).", "info"); return; }
+    const r = await RM.fetchJSON(url);
+    if (selectedId !== id) return;
+    if (!r.ok) { RM.say("esec-status", r.status === 404 ? "No ESEC for this action." : `Could not load the ESEC: ${RM.problemText(r.problem)}`, r.status === 404 ? "info" : "warn"); return; }
+    const found = chains(r.data);
+    if (!found.length) { RM.say("esec-status", "No ESEC for this action.", "info"); return; }
+    const roles = found[0].roles ? Object.entries(found[0].roles).map(([k, v]) => `${k} = ${v}`).join(", ") : "";
+    RM.say("esec-status", `${found.length} chain${found.length > 1 ? "s" : ""}${roles ? `; roles ${roles}` : ""}`, "info");
+    box.replaceChildren(...found.map(esecTable));
+  }
+
+  // ------------------------------------------------------------------ trajectory
+  async function frameChoices() {
+    if (await RM.has("/memories/{}/frames")) {
+      const r = await RM.fetchJSON(`/memories/${ENC}/frames`);
+      if (r.ok && r.data && Array.isArray(r.data.frames)) {
+        const frames = r.data.frames.map((f) => (typeof f === "string" ? f : f.frame));
+        const targets = new Set([...(r.data.roots || []), ...frames]);
+        r.data.frames.forEach((f) => (f.parents || []).forEach((p) => targets.add(p.parent)));
+        return { frames: frames.filter((f) => !(r.data.roots || []).includes(f) || frames.length === 1), targets: [...targets] };
+      }
+    }
+    return { frames: head.frames || [], targets: ["map", ...(head.frames || [])] };
+  }
+
+  function options(select, values, preferred) {
+    select.replaceChildren(...values.map((v) => RM.el("option", { value: v }, v)));
+    const pick = preferred.find((p) => values.includes(p));
+    if (pick) select.value = pick;
+  }
+
+  async function setupTrajectory() {
+    const form = document.getElementById("traj-form");
+    const { frames, targets } = await frameChoices();
+    if (!frames.length) {
+      RM.say("traj-status", "No pose data in this memory.", "warn");
+      form.querySelectorAll("input, select, button").forEach((n) => { n.disabled = true; });
+      return;
+    }
+    if (!(await RM.has("/memories/{}/trajectory"))) {
+      RM.say("traj-status", "This server has no trajectory endpoint (/memories/{id}/trajectory) yet.", "warn");
+      form.querySelectorAll("input, select, button").forEach((n) => { n.disabled = true; });
+      return;
+    }
+    options(form.elements.frame, frames, ["base_link", "base_footprint", frames[0]]);
+    options(form.elements.relative_to, targets, ["map", "world", "odom_combined", targets[0]]);
+    form.elements.start.value = head.start;
+    form.elements.end.value = head.end;
+    form.addEventListener("submit", (ev) => { ev.preventDefault(); plotTrajectory(); });
+    document.getElementById("traj-action").addEventListener("click", () => {
+      const a = byId.get(selectedId);
+      if (!a) return;
+      form.elements.start.value = a.start;
+      form.elements.end.value = a.end ?? head.end;
+      plotTrajectory();
+    });
+    await plotTrajectory();
+  }
+
+  function actionMarks(start, end) {
+    const marks = [];
+    for (const a of data.actions || []) {
+      if (a.start >= start && a.start <= end) marks.push({ time: a.start, kind: "start", label: `${a.type} starts (${a.id})` });
+      if (a.end !== null && a.end !== undefined && a.end >= start && a.end <= end) marks.push({ time: a.end, kind: "end", label: `${a.type} ends (${a.id})` });
+    }
+    return marks;
+  }
+
+  async function plotTrajectory() {
+    const form = document.getElementById("traj-form");
+    const div = document.getElementById("trajectory");
+    const frame = form.elements.frame.value;
+    const target = form.elements.relative_to.value;
+    const start = Number(form.elements.start.value);
+    const end = Number(form.elements.end.value);
+    RM.say("traj-status", "Loading poses…");
+    const r = await RM.fetchJSON(`/memories/${ENC}/trajectory${RM.query({ frame, relative_to: target, start, end })}`);
+    if (!r.ok) {
+      Plotly.purge(div);
+      RM.say("traj-status", `No pose data for ${frame} in ${target} between ${fmtRel(start)} and ${fmtRel(end)}: ${RM.problemText(r.problem)}`, "warn");
+      return;
+    }
+    const path = Trajectory.parse(r.data);
+    if (!path.t.length) { Plotly.purge(div); RM.say("traj-status", `No pose data for ${frame} in ${target} in that interval.`, "warn"); return; }
+    const drawn = Trajectory.plot(div, path, actionMarks(start, end), `${frame} in ${target}, ${fmtRel(start)} – ${fmtRel(end)}`, t0);
+    RM.say("traj-status", `${RM.fmtNum(path.t.length)} poses; ${drawn} action boundaries marked.`, "info");
+    div.dataset.samples = path.t.length;
+  }
+
+  // ------------------------------------------------------------------ load
+  async function load() {
+    RM.say("status", "Loading…");
+    const [h, tl] = await Promise.all([RM.fetchJSON(`/memories/${ENC}`), RM.fetchJSON(`/analytics/memories/${ENC}/timeline`)]);
+    if (!h.ok || !tl.ok) { RM.say("status", `Could not load the memory: ${RM.problemText((h.ok ? tl : h).problem)}`, "error"); return; }
+    head = h.data;
+    data = tl.data;
+    t0 = head.start ?? 0;
+    tEnd = head.end ?? t0;
+    const c = head.counts || {};
+    document.getElementById("meta").textContent = [head.id, head.agent, head.environment, RM.fmtTime(head.start),
+      `${RM.fmtSeconds(tEnd - t0)}`, `${RM.fmtNum(c.actions || 0)} actions`, `${RM.fmtNum(c.failures || 0)} failures`,
+      `${RM.fmtNum(c.events || 0)} events`].filter(Boolean).join(" · ");
+    RM.say("status", "");
+    indexActions();
+    drawGantt();
+    drawTree();
+    document.getElementById("expand-all").addEventListener("click", () => setAll(true));
+    document.getElementById("collapse-all").addEventListener("click", () => setAll(false));
+    document.getElementById("expand-failed").addEventListener("click", showFailures);
+    window.addEventListener("hashchange", onHash);
+    onHash();
+    await setupTrajectory();
+    document.getElementById("main").dataset.ready = "true";
+  }
+
+  load();
+})();

@@ -1,0 +1,158 @@
+/* Query console: the JSON query language (POST /query) and SPARQL (POST /sparql), results as a table and poses on a plot. */
+"use strict";
+
+(() => {
+  const form = document.getElementById("query-form");
+  const table = document.getElementById("results");
+  const plotDiv = document.getElementById("query-plot");
+
+  /** Used when the server has no GET /query/examples; the questions of memories/QUERY.md. */
+  const STATIC_EXAMPLES = [
+    { title: "Where was the base at the end of each put-down?", lang: "json",
+      query: { find: { actions: { type: "PuttingDown" } }, at: "end", pose: { frame: "base_link", relative_to: "map" } } },
+    { title: "Which actions failed, and how?", lang: "json", query: { find: { failures: {} } } },
+    { title: "Failed vs succeeded per action type", lang: "json",
+      query: { find: { actions: {} }, aggregate: "status_counts", group_by: "type" } },
+    { title: "Mean duration per action type", lang: "json",
+      query: { find: { actions: {} }, aggregate: "mean_duration", group_by: "type" } },
+    { title: "Common failure classes of each action type", lang: "json",
+      query: { find: { actions: {} }, aggregate: "failure_types", group_by: "type" } },
+    { title: "The longest event", lang: "json", query: { find: { events: {} }, aggregate: "longest" } },
+    { title: "Participants of each action", lang: "json", query: { find: { actions: {} }, aggregate: "participants" } },
+    { title: "How many actions per memory?", lang: "json", query: { find: { actions: {} }, aggregate: "count", group_by: "memory" } },
+    { title: "SPARQL: actions and their types", lang: "sparql",
+      query: "PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>\nSELECT ?action ?type WHERE { ?action rdf:type ?type } LIMIT 50" },
+  ];
+
+  function normaliseExample(e) {
+    const text = e.query ?? e.json ?? e.sparql ?? e.body;
+    const lang = e.lang || e.language || (e.sparql || typeof text === "string" ? "sparql" : "json");
+    return { title: e.title || e.question || e.name || "example", lang, query: text };
+  }
+
+  async function examples() {
+    if (await RM.has("/query/examples")) {
+      const r = await RM.fetchJSON("/query/examples");
+      const list = r.ok && (Array.isArray(r.data) ? r.data : r.data && (r.data.examples || r.data.items));
+      if (Array.isArray(list) && list.length) return { source: "server", list: list.map(normaliseExample) };
+    }
+    return { source: "built-in", list: STATIC_EXAMPLES };
+  }
+
+  function setQuery(ex) {
+    form.elements.lang.value = ex.lang === "sparql" ? "sparql" : "json";
+    form.elements.q.value = typeof ex.query === "string" ? ex.query : JSON.stringify(ex.query, null, 2);
+  }
+
+  async function showExamples() {
+    const { source, list } = await examples();
+    const ul = document.getElementById("examples");
+    ul.replaceChildren(...list.map((ex, i) => RM.el("li", {},
+      RM.el("button", { type: "button", "data-example": i, title: `${ex.lang} example (${source})` },
+        ex.lang === "sparql" ? "SPARQL · " : "", ex.title))));
+    ul.addEventListener("click", (ev) => {
+      const b = ev.target.closest("[data-example]");
+      if (b) setQuery(list[Number(b.dataset.example)]);
+    });
+    if (!form.elements.q.value && list.length) setQuery(list[0]);
+  }
+
+  // ------------------------------------------------------------------ results
+  function cellText(v) {
+    if (v === null || v === undefined) return "–";
+    if (typeof v === "number") return RM.fmtNum(v);
+    if (typeof v !== "object") return String(v);
+    if (Array.isArray(v.position)) return `(${v.position.map((x) => RM.fmtNum(x, 3)).join(", ")})`;
+    if (v.value !== undefined && v.type) return String(v.value);
+    const s = JSON.stringify(v);
+    return s.length > 120 ? `${s.slice(0, 117)}…` : s;
+  }
+
+  /** Any answer shape -> a list of flat-ish row objects. */
+  function rowsOf(data) {
+    if (data && data.head && data.results && Array.isArray(data.results.bindings)) {
+      return data.results.bindings.map((b) => Object.fromEntries(data.head.vars.map((v) => [v, b[v] ? b[v].value : null])));
+    }
+    if (data && typeof data.boolean === "boolean") return [{ answer: data.boolean }];
+    if (Array.isArray(data)) return data;
+    for (const key of ["rows", "groups", "items", "results", "bindings"]) if (data && Array.isArray(data[key])) return data[key];
+    if (data && data.aggregate !== undefined) return [data];
+    return data && typeof data === "object" ? [data] : [{ answer: data }];
+  }
+
+  function renderTable(rows) {
+    const cols = [];
+    for (const r of rows.slice(0, 500)) for (const k of Object.keys(r)) if (!cols.includes(k)) cols.push(k);
+    table.replaceChildren(
+      RM.el("thead", {}, RM.el("tr", {}, cols.map((c) => RM.el("th", { scope: "col" }, c)))),
+      RM.el("tbody", {}, rows.slice(0, 2000).map((r) => RM.el("tr", {}, cols.map((c) => RM.el("td", {}, cellText(r[c])))))));
+    table.hidden = rows.length === 0;
+  }
+
+  function plotPoses(rows) {
+    const points = rows.filter((r) => r.pose && Array.isArray(r.pose.position))
+      .map((r) => ({ x: r.pose.position[0], y: r.pose.position[1], label: `${r.entity || r.id || ""}` }));
+    const paths = rows.filter((r) => r.trajectory).map((r) => ({ row: r, path: Trajectory.parse(r.trajectory) }))
+      .filter((p) => p.path.t.length);
+    if (paths.length) {
+      plotDiv.hidden = false;
+      Trajectory.plot(plotDiv, paths[0].path, [], `trajectory of ${paths[0].row.entity || "row 1"}`, paths[0].path.t[0]);
+      return `; trajectory of the first of ${paths.length} rows plotted`;
+    }
+    if (points.length) {
+      plotDiv.hidden = false;
+      Trajectory.points(plotDiv, points, "poses of the rows (top-down)");
+      return `; ${points.length} poses plotted`;
+    }
+    plotDiv.hidden = true;
+    return "";
+  }
+
+  // ------------------------------------------------------------------ run
+  async function sparqlRequest(text, memory) {
+    const op = await RM.operation("/sparql", "post");
+    const content = op && op.requestBody && op.requestBody.content ? op.requestBody.content : {};
+    if (content["application/json"]) {
+      return { url: "/sparql", init: { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify({ query: text, memory }) } };
+    }
+    return { url: `/sparql${RM.query({ memory })}`, init: { method: "POST", headers: { "content-type": "application/sparql-query" }, body: text } };
+  }
+
+  async function run(ev) {
+    ev.preventDefault();
+    const lang = form.elements.lang.value;
+    const text = form.elements.q.value;
+    const memory = form.elements.memory.value.trim() || null;
+    const path = lang === "json" ? "/query" : "/sparql";
+    if (!(await RM.has(path, "post"))) {
+      RM.say("status", `This server has no ${path} endpoint yet.`, "warn");
+      return;
+    }
+    let req;
+    if (lang === "json") {
+      let body;
+      try { body = JSON.parse(text); } catch (err) { RM.say("status", `The query is not valid JSON: ${err.message}`, "error"); return; }
+      if (memory && body && typeof body === "object" && !body.memory) body.memory = memory;
+      req = { url: "/query", init: { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) } };
+    } else {
+      req = await sparqlRequest(text, memory);
+    }
+    RM.say("status", "Running…");
+    const r = await RM.fetchJSON(req.url, req.init);
+    if (!r.ok) {
+      const where = (r.problem.errors || []).map((e) => `${e.pointer || "/"}: ${e.detail}`).join("; ");
+      RM.say("status", `Query rejected (${r.status}): ${RM.problemText(r.problem)}${where ? ` — ${where}` : ""}`, "error");
+      table.hidden = true;
+      plotDiv.hidden = true;
+      return;
+    }
+    const rows = rowsOf(r.data);
+    renderTable(rows);
+    const plotted = plotPoses(rows);
+    const total = r.data && r.data.total !== undefined ? r.data.total : rows.length;
+    RM.say("status", `${RM.fmtNum(total)} result${total === 1 ? "" : "s"}${rows.length < total ? ` (${rows.length} shown)` : ""}${plotted}`, "ok");
+  }
+
+  form.addEventListener("submit", run);
+  showExamples();
+})();

@@ -1,0 +1,95 @@
+/* Time and frequency: donut charts of reasoning vs actions (counts and time), as in the paper's Fig. 4. */
+"use strict";
+
+(() => {
+  const ids = RM.memoryIds();
+  const COLORS = { actions: "#0072B2", reasoning: "#E69F00" };
+
+  function donut(target, labels, values, texts, title, centre) {
+    const trace = {
+      type: "pie", hole: 0.55, sort: false, direction: "clockwise", values,
+      labels: labels.map((l, i) => `${l}: ${texts[i]}`), textinfo: "percent", textposition: "inside",
+      insidetextorientation: "horizontal", hovertemplate: "%{label}<br>%{percent}<extra></extra>",
+      marker: { colors: [COLORS.actions, COLORS.reasoning], line: { color: "#fff", width: 2 } },
+    };
+    const layout = {
+      title: { text: title, font: { size: 15 }, y: 0.97 }, showlegend: true,
+      legend: { orientation: "h", x: 0.5, xanchor: "center", y: -0.05 },
+      annotations: [{ text: centre, showarrow: false, font: { size: 14 } }],
+      margin: { t: 50, b: 30, l: 20, r: 20 }, height: 360,
+    };
+    Plotly.newPlot(target, [trace], layout, RM.PLOTLY_CONFIG);
+  }
+
+  function row(label, value, klass = "num") {
+    return RM.el("tr", {}, RM.el("th", { scope: "row" }, label), RM.el("td", { class: klass }, value));
+  }
+
+  function figures(s) {
+    const table = document.getElementById("figures");
+    table.replaceChildren(RM.el("tbody", {},
+      row("Actions (all levels)", RM.fmtNum(s.n_actions)),
+      row("Leaf actions", RM.fmtNum(s.n_leaf_actions)),
+      row("Reasoning tasks", RM.fmtNum(s.n_reasoning)),
+      row("Failures", RM.fmtNum(s.n_failures)),
+      row("Time in action execution", RM.fmtSeconds(s.action_time)),
+      row("Time in reasoning", RM.fmtSeconds(s.reasoning_time)),
+      row("Reasoning while executing", RM.fmtSeconds(s.overlap_time)),
+      row("Episode time", RM.fmtSeconds(s.episode_time))));
+    table.dataset.nActions = s.n_actions;
+    table.dataset.nReasoning = s.n_reasoning;
+  }
+
+  function perMemory(s) {
+    const table = document.getElementById("per-memory");
+    if (s.memories.length < 2) { table.replaceChildren(); return; }
+    const heads = ["Memory", "Actions", "Reasoning tasks", "Failures", "Execution", "Reasoning"];
+    table.replaceChildren(
+      RM.el("thead", {}, RM.el("tr", {}, heads.map((h, i) => RM.el("th", { class: i ? "num" : null }, h)))),
+      RM.el("tbody", {}, s.memories.map((m) => RM.el("tr", {},
+        RM.el("td", {}, RM.el("a", { href: `/ui/memories/${encodeURIComponent(m.memory)}` }, m.memory)),
+        RM.el("td", { class: "num" }, RM.fmtNum(m.n_actions)), RM.el("td", { class: "num" }, RM.fmtNum(m.n_reasoning)),
+        RM.el("td", { class: "num" }, RM.fmtNum(m.n_failures)),
+        RM.el("td", { class: "num" }, RM.fmtSeconds(m.action_time)),
+        RM.el("td", { class: "num" }, RM.fmtSeconds(m.reasoning_time))))));
+  }
+
+  function charts(s) {
+    const counts = document.getElementById("pie-counts");
+    const time = document.getElementById("pie-time");
+    if (s.n_actions + s.n_reasoning > 0) {
+      donut(counts, ["Actions", "Reasoning tasks"], [s.n_actions, s.n_reasoning],
+        [RM.fmtNum(s.n_actions), RM.fmtNum(s.n_reasoning)], "Number of actions vs reasoning tasks",
+        `${RM.fmtNum(s.n_actions + s.n_reasoning)} items`);
+      document.getElementById("cap-counts").textContent =
+        `${RM.fmtNum(s.n_reasoning)} reasoning tasks, ${RM.fmtNum(s.n_actions)} actions`;
+    } else {
+      counts.replaceChildren(RM.el("p", { class: "status warn" }, "No actions or reasoning tasks to count."));
+    }
+    if (s.action_time + s.reasoning_time > 0) {
+      donut(time, ["Action execution", "Reasoning"], [s.action_time, s.reasoning_time],
+        [RM.fmtSeconds(s.action_time), RM.fmtSeconds(s.reasoning_time)], "Time in action execution vs reasoning",
+        RM.fmtSeconds(s.action_time + s.reasoning_time));
+      document.getElementById("cap-time").textContent =
+        `execution ${RM.fmtSeconds(s.action_time)}, reasoning ${RM.fmtSeconds(s.reasoning_time)}`;
+    } else {
+      time.replaceChildren(RM.el("p", { class: "status warn" }, "No timed actions or reasoning tasks."));
+    }
+  }
+
+  async function load() {
+    RM.selectionForm();
+    document.getElementById("scope").textContent = RM.scopeText(ids);
+    RM.say("status", "Loading…");
+    const r = await RM.fetchJSON("/analytics/summary" + RM.query({ memory: ids.length ? ids.join(",") : null }));
+    if (!r.ok) { RM.say("status", `Could not load the summary: ${RM.problemText(r.problem)}`, "error"); return; }
+    const s = r.data;
+    RM.say("status", s.memories.length ? "" : "No memories stored yet.", "warn");
+    charts(s);
+    figures(s);
+    perMemory(s);
+    document.getElementById("main").dataset.ready = "true";
+  }
+
+  load();
+})();
