@@ -8,10 +8,11 @@ extras the table refers to.
 
 from __future__ import annotations
 
+import heapq
 import math
 from bisect import bisect_right
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from ontology.loader import is_a
@@ -147,19 +148,17 @@ def _partner_ok(ev: Event, obj: str, cls: str | None, kinds: Kinds) -> bool:
     return any(o != obj and kinds.is_(o, cls) for o in ev.get("objects") or ())
 
 
-def part_candidates(part: Part, b: Binding, ctx: Context) -> list[Item]:
-    """Items that could bind `part`, in preference order, before constraint checks."""
+def part_candidates(part: Part, b: Binding, ctx: Context) -> Iterable[Item]:
+    """Items that could bind `part`, lazily in preference order, before constraint checks."""
     obj = anchor_object(b["s"]) if part.on_anchor_object else None
     if part.kind == "event":
         lo, hi = _bounds(part, b, ctx)
         if obj is None:
-            return []
-        found: list[Item] = []
-        for t in part.types:
-            found += ctx.index.between(obj, t, lo, hi)
-        found = [e for e in found if _partner_ok(e, obj, part.partner_class, ctx.kinds)]
-        found.sort(key=lambda e: e["time"], reverse=part.prefer == "latest")
-        return found
+            return iter(())
+        rev = part.prefer == "latest"
+        streams = [ctx.index.iter_between(obj, t, lo, hi, reverse=rev) for t in part.types]
+        merged = heapq.merge(*streams, key=lambda e: e["time"], reverse=rev)
+        return (e for e in merged if _partner_ok(e, obj, part.partner_class, ctx.kinds))
     if part.cites_anchor:
         pool = ctx.citing.get(b["s"]["id"], [])
     else:

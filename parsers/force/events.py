@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
 from collections import defaultdict
+from collections.abc import Iterator
 from typing import Any
 
 Event = dict[str, Any]
@@ -52,6 +53,14 @@ class EventIndex:
         self._lists = {k: sorted(v, key=lambda e: e["time"]) for k, v in lists.items()}
         self._times = {k: [e["time"] for e in v] for k, v in self._lists.items()}
 
+    def _range(self, key, lo, hi, lo_open, hi_open) -> tuple[int, int]:
+        ts = self._times.get(key)
+        if not ts:
+            return 0, 0
+        i = 0 if lo is None else (bisect_right(ts, lo) if lo_open else bisect_left(ts, lo))
+        j = len(ts) if hi is None else (bisect_left(ts, hi) if hi_open else bisect_right(ts, hi))
+        return i, j
+
     def between(
         self,
         obj: str,
@@ -63,9 +72,15 @@ class EventIndex:
     ) -> list[Event]:
         """Events of `etype` involving `obj` with lo <= time <= hi (open ends excluded/∞)."""
         key = (obj, etype)
-        ts = self._times.get(key)
-        if not ts:
-            return []
-        i = 0 if lo is None else (bisect_right(ts, lo) if lo_open else bisect_left(ts, lo))
-        j = len(ts) if hi is None else (bisect_left(ts, hi) if hi_open else bisect_right(ts, hi))
-        return self._lists[key][i:j]
+        i, j = self._range(key, lo, hi, lo_open, hi_open)
+        return self._lists[key][i:j] if j > i else []
+
+    def iter_between(
+        self, obj: str, etype: str, lo: float | None, hi: float | None, reverse: bool = False
+    ) -> Iterator[Event]:
+        """Like `between` (closed bounds), lazily, latest first when `reverse`."""
+        key = (obj, etype)
+        i, j = self._range(key, lo, hi, False, False)
+        seq = self._lists.get(key, [])
+        idx = range(j - 1, i - 1, -1) if reverse else range(i, j)
+        return (seq[k] for k in idx)
