@@ -50,10 +50,34 @@ def render_one(example: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def question_number(example: dict[str, Any]) -> int:
+    """The number of the user question (questions-users-ask.md) an example answers."""
+    return int(example["question"].split(".", 1)[0])
+
+
+def anchor(title: str) -> str:
+    """GitHub's heading anchor for a title."""
+    kept = "".join(c for c in title.lower() if c.isalnum() or c in " -_")
+    return kept.replace(" ", "-")
+
+
+def coverage(examples: list[dict[str, Any]]) -> str:
+    """A table: each question number with links to the examples answering it."""
+    by_q: dict[int, list[dict[str, Any]]] = {}
+    for e in examples:
+        by_q.setdefault(question_number(e), []).append(e)
+    rows = ["| question | answered by |", "|---|---|"]
+    for q in sorted(by_q):
+        links = ", ".join(f"[{e['title']}](#{anchor(e['title'])})" for e in by_q[q])
+        rows.append(f"| {q} | {links} |")
+    return "\n".join(rows)
+
+
 def render(examples: list[dict[str, Any]] | None = None) -> str:
     """The generated section, markers included."""
-    body = "\n".join(render_one(e) for e in (examples if examples is not None else load()))
-    return f"{BEGIN}\n\n{body}\n{END}"
+    examples = examples if examples is not None else load()
+    body = "\n".join(render_one(e) for e in examples)
+    return f"{BEGIN}\n\n{coverage(examples)}\n\n{body}\n{END}"
 
 
 def splice(markdown: str, section: str) -> str:

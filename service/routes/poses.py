@@ -8,6 +8,8 @@ so a fresh service; entries of deleted or replaced memories age out of the bound
 
 from __future__ import annotations
 
+import hashlib
+import json
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -53,9 +55,11 @@ class KeyedCache:
         return len(self._items)
 
 
-def memory_key(head: dict[str, Any]) -> tuple[str, str | None, str | None]:
-    """What identifies one stored version of a memory (changes on re-upload)."""
-    return head["id"], head.get("stored_at"), head.get("derived_at")
+def memory_key(head: dict[str, Any]) -> tuple[str, str]:
+    """What identifies one stored version of a memory: its id and a digest of its whole header
+    (`stored_at`, counts, series index), so a re-upload or re-derivation gets a new key."""
+    digest = hashlib.sha1(json.dumps(head, sort_keys=True, default=str).encode()).hexdigest()
+    return head["id"], digest
 
 
 _CREATE_LOCK = threading.Lock()

@@ -14,7 +14,17 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, ConfigDict, Field, PlainValidator, ValidationError, WithJsonSchema, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    ValidationError,
+    ValidationInfo,
+    WithJsonSchema,
+    field_validator,
+    model_validator,
+)
 
 from memories.query import examples as query_examples
 from memories.query import language, sparql
@@ -176,13 +186,19 @@ class QueryModel(_Strict):
     offset: int = Field(0, ge=0)
     limit: int = Field(language.DEFAULT_LIMIT, ge=1, le=100_000)
 
-    @model_validator(mode="after")
-    def _consistent(self) -> QueryModel:
-        if self.pose is not None and self.at is None:
+    @field_validator("pose")
+    @classmethod
+    def _pose_needs_at(cls, pose: PoseSpec | None, info: ValidationInfo) -> PoseSpec | None:
+        if pose is not None and info.data.get("at") is None:
             raise ValueError("`pose` needs `at`: the time on each row to look the pose up at")
-        if self.group_by is not None and self.aggregate is None:
+        return pose
+
+    @field_validator("group_by")
+    @classmethod
+    def _group_needs_aggregate(cls, group_by: str | None, info: ValidationInfo) -> str | None:
+        if group_by is not None and info.data.get("aggregate") is None:
             raise ValueError("`group_by` needs `aggregate`")
-        return self
+        return group_by
 
 
 def error_pointer(loc: tuple[Any, ...]) -> str:
