@@ -182,19 +182,21 @@
     document.getElementById("scope").textContent = RM.scopeText(ids);
     RM.say("status", "Loading…");
     const r = await RM.fetchJSON(SPEC.url + RM.query({ memory: ids.length ? ids.join(",") : null }));
-    if (!r.ok) { RM.say("status", `Could not load the matrix: ${RM.problemText(r.problem)}`, "error"); return; }
+    if (!r.ok) { RM.say("status", `Could not load the matrix: ${RM.problemText(r.problem)}`, "error"); done(); return; }
     data = r.data;
     rowOrder = data.rows.map((_, i) => i);
     colOrder = data.cols.map((_, j) => j);
     const extra = data.unattributed && Object.keys(data.unattributed).length
       ? ` Not during any action: ${Object.entries(data.unattributed).map(([k, v]) => `${k} ${v}`).join(", ")}.` : "";
-    if (!data.rows.length) { RM.say("status", SPEC.empty + extra, "warn"); return; }
+    if (!data.rows.length) { RM.say("status", SPEC.empty + extra, "warn"); done(); return; }
     RM.say("status", `${RM.fmtNum(data.total)} ${SPEC.what}, ${data.rows.length} action types × ${data.cols.length} types, over ${ids.length ? RM.scopeText(ids) : `all ${(data.memories || []).length} memories`}.${extra}`);
     table.addEventListener("click", onTableClick);
     document.querySelector(".sortbar").addEventListener("click", onSortBar);
     render();
-    table.dataset.ready = "true";
+    done();
   }
+
+  function done() { main.dataset.ready = "true"; }
 
   load();
 })();

@@ -2,6 +2,7 @@
 "use strict";
 
 (() => {
+  const main = document.getElementById("main");
   const form = document.getElementById("filters");
   const table = document.getElementById("memories");
   const selected = new Set();
@@ -73,11 +74,12 @@
     const params = { ...filterParams(), offset: offset || null };
     history.replaceState(null, "", location.pathname + RM.query(params));
     RM.say("status", "Loading…");
+    delete main.dataset.ready;
     const r = await RM.fetchJSON("/memories" + RM.query(params));
-    if (!r.ok) { RM.say("status", `Could not list memories: ${RM.problemText(r.problem)}`, "error"); return; }
+    if (!r.ok) { RM.say("status", `Could not list memories: ${RM.problemText(r.problem)}`, "error"); main.dataset.ready = "true"; return; }
     RM.say("status", r.data.total ? "" : "No memories match. Drop one above to add it.", r.data.total ? "info" : "warn");
     render(r.data);
-    table.dataset.ready = "true";
+    main.dataset.ready = "true";
   }
 
   function updateSelection() {

@@ -323,7 +323,11 @@
   async function load() {
     RM.say("status", "Loading…");
     const [h, tl] = await Promise.all([RM.fetchJSON(`/memories/${ENC}`), RM.fetchJSON(`/analytics/memories/${ENC}/timeline`)]);
-    if (!h.ok || !tl.ok) { RM.say("status", `Could not load the memory: ${RM.problemText((h.ok ? tl : h).problem)}`, "error"); return; }
+    if (!h.ok || !tl.ok) {
+      RM.say("status", `Could not load the memory: ${RM.problemText((h.ok ? tl : h).problem)}`, "error");
+      document.getElementById("main").dataset.ready = "true";
+      return;
+    }
     head = h.data;
     data = tl.data;
     t0 = head.start ?? 0;

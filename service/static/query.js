@@ -126,6 +126,7 @@
     const path = lang === "json" ? "/query" : "/sparql";
     if (!(await RM.has(path, "post"))) {
       RM.say("status", `This server has no ${path} endpoint yet.`, "warn");
+      document.getElementById("main").dataset.ready = "true";
       return;
     }
     let req;
@@ -138,21 +139,24 @@
       req = await sparqlRequest(text, memory);
     }
     RM.say("status", "Running…");
+    delete document.getElementById("main").dataset.ready;
     const r = await RM.fetchJSON(req.url, req.init);
     if (!r.ok) {
       const where = (r.problem.errors || []).map((e) => `${e.pointer || "/"}: ${e.detail}`).join("; ");
       RM.say("status", `Query rejected (${r.status}): ${RM.problemText(r.problem)}${where ? ` — ${where}` : ""}`, "error");
       table.hidden = true;
       plotDiv.hidden = true;
+      document.getElementById("main").dataset.ready = "true";
       return;
     }
     const rows = rowsOf(r.data);
     renderTable(rows);
     const plotted = plotPoses(rows);
     const total = r.data && r.data.total !== undefined ? r.data.total : rows.length;
+    document.getElementById("main").dataset.ready = "true";
     RM.say("status", `${RM.fmtNum(total)} result${total === 1 ? "" : "s"}${rows.length < total ? ` (${rows.length} shown)` : ""}${plotted}`, "ok");
   }
 
   form.addEventListener("submit", run);
-  showExamples();
+  showExamples().then(() => { document.getElementById("main").dataset.ready = "true"; });
 })();

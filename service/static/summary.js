@@ -82,7 +82,11 @@
     document.getElementById("scope").textContent = RM.scopeText(ids);
     RM.say("status", "Loading…");
     const r = await RM.fetchJSON("/analytics/summary" + RM.query({ memory: ids.length ? ids.join(",") : null }));
-    if (!r.ok) { RM.say("status", `Could not load the summary: ${RM.problemText(r.problem)}`, "error"); return; }
+    if (!r.ok) {
+      RM.say("status", `Could not load the summary: ${RM.problemText(r.problem)}`, "error");
+      document.getElementById("main").dataset.ready = "true";
+      return;
+    }
     const s = r.data;
     RM.say("status", s.memories.length ? "" : "No memories stored yet.", "warn");
     charts(s);

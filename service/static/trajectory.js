@@ -39,12 +39,21 @@ const Trajectory = (() => {
     };
   }
 
+  /** At most `n` evenly spaced samples (first and last kept), so long paths stay light as SVG. */
+  function thin(path, n = 4000) {
+    if (path.t.length <= n) return path;
+    const step = (path.t.length - 1) / (n - 1);
+    const idx = Array.from({ length: n }, (_, i) => Math.round(i * step));
+    return { t: idx.map((i) => path.t[i]), x: idx.map((i) => path.x[i]), y: idx.map((i) => path.y[i]) };
+  }
+
   /** Plot a path with markers at `marks` = [{time, label, kind: "start"|"end"}]; returns the marks drawn. */
   function plot(div, path, marks, title, origin = 0) {
+    const shown = thin(path);
     const traces = [{
-      type: "scattergl", mode: "lines", x: path.x, y: path.y, name: "path",
+      type: "scatter", mode: "lines", x: shown.x, y: shown.y, name: "path",
       line: { color: "#0072B2", width: 2 },
-      text: path.t.map((t) => `t = ${RM.fmtNum(t - origin)} s`), hoverinfo: "x+y+text",
+      text: shown.t.map((t) => `t = ${RM.fmtNum(t - origin)} s`), hoverinfo: "x+y+text",
     }];
     if (path.x.length) {
       traces.push({

@@ -1,0 +1,162 @@
+"""Analytics: the pure matrix/summary functions on hand-made items, and the /analytics endpoints."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+
+from memories import analytics
+from memories.store.sqlite import SQLiteStore
+from service.app import create_app
+from service.config import Settings
+from tests.factories import memory_doc
+
+
+def act(aid: str, type_: str, start: float, end: float | None, parent: str | None = None, failures=()) -> dict:
+    return {
+        "id": aid,
+        "type": type_,
+        "start": start,
+        "end": end,
+        "parent": parent,
+        "status": "failed" if failures else "succeeded",
+        "failures": [
+            {"id": f"{aid}-f{i}", "type": t, "time": start, "handler": "retry"} for i, t in enumerate(failures)
+        ],
+    }
+
+
+ACTIONS = {
+    "m": [
+        act("root", "Transporting", 0.0, 10.0),
+        act("nav", "Navigating", 0.0, 4.0, "root", failures=("Collision", "Collision")),
+        act("grasp", "Grasping", 5.0, 7.0, "root", failures=("PoseUnreachable",)),
+        act("put", "PuttingDown", 8.0, None, "root"),
+    ],
+    "n": [act("nav2", "Navigating", 0.0, 2.0, failures=("Collision", "PoseUnreachable"))],
+}
+SPANS = {"m": (0.0, 12.0), "n": (0.0, 3.0)}
+
+
+def test_error_matrix_counts_and_frequency_order():
+    m = analytics.error_matrix(ACTIONS).as_dict()
+    assert m["rows"] == ["Navigating", "Grasping"]
+    assert m["cols"] == ["Collision", "PoseUnreachable"]
+    assert m["counts"] == [[3, 1], [0, 1]]
+    assert m["row_totals"] == [4, 1] and m["col_totals"] == [3, 2] and m["total"] == 5
+
+
+def test_error_matrix_of_one_memory_and_empty():
+    assert analytics.error_matrix({"n": ACTIONS["n"]}).as_dict()["counts"] == [[1, 1]]
+    empty = analytics.error_matrix({"x": [act("a", "Grasping", 0, 1)]}).as_dict()
+    assert empty["rows"] == [] and empty["cols"] == [] and empty["total"] == 0
+
+
+def test_failures_in_cell_row_and_column():
+    cell = analytics.failures_in_cell(ACTIONS, "Navigating", "Collision")
+    assert [(r["memory"], r["action"], r["failure"]) for r in cell] == [
+        ("m", "nav", "nav-f0"),
+        ("m", "nav", "nav-f1"),
+        ("n", "nav2", "nav2-f0"),
+    ]
+    assert {r["handler"] for r in cell} == {"retry"}
+    assert len(analytics.failures_in_cell(ACTIONS, None, "PoseUnreachable")) == 2
+    assert len(analytics.failures_in_cell(ACTIONS, "Grasping", None)) == 1
+
+
+def test_reasoning_attribution_rules():
+    tasks = {
+        "m": [
+            {"id": "r1", "type": "LocationQuery", "start": 1.0, "end": 1.5, "action": "grasp"},  # linked
+            {"id": "r2", "type": "LocationQuery", "start": 5.5, "end": 6.0},  # innermost running: grasp
+            {"id": "r3", "type": "PerceptionQuery", "start": 9.0, "end": 9.1},  # put (open end) beats root
+            {"id": "r4", "type": "PerceptionQuery", "start": 11.0, "end": 11.5, "action": "ghost"},  # put (open)
+        ],
+        "n": [{"id": "r5", "type": "LocationQuery", "start": 2.5, "end": 2.9}],  # after every action
+    }
+    rows = {r["task"]: r for r in analytics.reasoning_rows(ACTIONS, tasks, SPANS)}
+    assert (rows["r1"]["action"], rows["r1"]["rule"]) == ("grasp", "linked")
+    assert (rows["r2"]["action"], rows["r2"]["rule"]) == ("grasp", "running")
+    assert rows["r3"]["action"] == "put" and rows["r4"]["action"] == "put"
+    assert rows["r5"]["action"] is None
+    m = analytics.reasoning_matrix(ACTIONS, tasks, SPANS)
+    assert m["rows"] == ["Grasping", "PuttingDown"] and m["cols"] == ["LocationQuery", "PerceptionQuery"]
+    assert m["counts"] == [[2, 0], [0, 2]]
+    assert m["unattributed"] == {"LocationQuery": 1}
+    assert [r["task"] for r in analytics.tasks_in_cell(ACTIONS, tasks, SPANS, "Grasping", None)] == ["r1", "r2"]
+
+
+def test_overlap_rule_when_nothing_runs_at_the_start():
+    acts = {"m": [act("a", "Grasping", 2.0, 3.0), act("b", "Placing", 3.5, 6.0)]}
+    tasks = {"m": [{"id": "r", "type": "Q", "start": 1.0, "end": 5.0}]}
+    (row,) = analytics.reasoning_rows(acts, tasks, {"m": (0.0, 10.0)})
+    assert (row["action"], row["rule"]) == ("b", "overlap")
+
+
+def test_summary_uses_union_of_leaf_actions():
+    tasks = {
+        "m": [{"id": "r", "type": "Q", "start": 6.0, "end": 9.0}, {"id": "s", "type": "Q", "start": 6.5, "end": 7.0}]
+    }
+    s = analytics.summary({"m": ACTIONS["m"]}, tasks, {"m": SPANS["m"]})
+    # leaves nav [0,4], grasp [5,7], put [8, open -> 12]: 4 + 2 + 4; the root's 10 s is not added
+    assert s["action_time"] == pytest.approx(10.0)
+    assert s["reasoning_time"] == pytest.approx(3.0)  # union of [6,9] and [6.5,7]
+    assert s["overlap_time"] == pytest.approx(2.0)  # [6,7] with grasp, [8,9] with put
+    assert (s["n_actions"], s["n_leaf_actions"], s["n_reasoning"], s["n_failures"]) == (4, 3, 2, 3)
+    assert s["episode_time"] == 12.0 and s["reasoning_by_type"] == {"Q": 2}
+
+
+def test_union_and_depths_helpers():
+    assert analytics.union_length([(0, 2), (1, 3), (5, 6), (6, 6)]) == 4
+    assert analytics.union_length([]) == 0
+    assert analytics.depths(ACTIONS["m"]) == {"root": 0, "nav": 1, "grasp": 1, "put": 1}
+    cyc = [{"id": "a", "parent": "b"}, {"id": "b", "parent": "a"}]
+    assert set(analytics.depths(cyc)) == {"a", "b"}
+
+
+# ----------------------------------------------------------------------------- endpoints
+@pytest.fixture()
+def client(tmp_path) -> Iterator[TestClient]:
+    store = SQLiteStore(tmp_path / "store")
+    with TestClient(create_app(Settings(), store)) as c:
+        assert c.post("/memories", json=memory_doc("a")).status_code == 201
+        other = memory_doc("b")
+        other["actions"][2]["failures"] = [{"id": "f2", "type": "ObjectNotFound", "time": 8.0, "handler": "replan"}]
+        other["actions"][2]["status"] = "failed"
+        other["reasoning"].append({"id": "r2", "type": "PerceptionQuery", "start": 1.2, "end": 1.4})
+        assert c.post("/memories", json=other).status_code == 201
+        yield c
+    store.close()
+
+
+def test_errors_endpoint_selection_forms(client: TestClient):
+    both = client.get("/analytics/errors").json()
+    assert both["rows"] == ["Grasping", "PuttingDown"]
+    assert both["cols"] == ["ManipulationPoseUnreachable", "ObjectNotFound"]
+    assert both["counts"] == [[2, 0], [0, 1]] and both["col_totals"] == [2, 1]
+    assert client.get("/analytics/errors?memory=a,b").json()["counts"] == both["counts"]
+    assert client.get("/analytics/errors?memory=a&memory=b").json()["counts"] == both["counts"]
+    assert client.get("/analytics/errors?memory=a").json()["counts"] == [[1]]
+
+
+def test_unknown_memory_is_a_problem(client: TestClient):
+    r = client.get("/analytics/errors?memory=a,nope")
+    assert r.status_code == 404 and r.headers["content-type"].startswith("application/problem+json")
+
+
+def test_cell_reasoning_summary_timeline_endpoints(client: TestClient):
+    cell = client.get("/analytics/errors/cell?memory=b&action_type=PuttingDown&failure_type=ObjectNotFound").json()
+    assert cell["total"] == 1 and cell["items"][0]["action"] == "a3" and cell["items"][0]["handler"] == "replan"
+    rm = client.get("/analytics/reasoning").json()
+    assert rm["rows"] == ["Transporting", "Grasping"] and rm["counts"] == [[2, 0], [0, 1]]
+    rc = client.get("/analytics/reasoning/cell?memory=b&action_type=Grasping").json()
+    assert [(r["task"], r["rule"]) for r in rc["items"]] == [("r2", "running")]
+    s = client.get("/analytics/summary?memory=a").json()
+    assert (s["n_actions"], s["n_reasoning"]) == (3, 1)
+    assert s["action_time"] == pytest.approx(1.5 + 2.5) and s["reasoning_time"] == pytest.approx(0.3)
+    tl = client.get("/analytics/memories/a/timeline").json()
+    assert [a["id"] for a in tl["actions"]] == ["a1", "a2", "a3"] and len(tl["events"]) == 4
+    assert client.get("/analytics/memories/nope/timeline").status_code == 404
+    assert client.get("/analytics/memories/a/esec?action=a1").json()["total"] == 0
