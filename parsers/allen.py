@@ -121,9 +121,7 @@ def composition_table() -> dict[tuple[Relation, Relation], frozenset[Relation]]:
     endpoints, so every qualitative configuration is realised.
     """
     ivs = _proper_intervals(6)
-    table: dict[tuple[Relation, Relation], set[Relation]] = {
-        (r1, r2): set() for r1 in RELATIONS for r2 in RELATIONS
-    }
+    table: dict[tuple[Relation, Relation], set[Relation]] = {(r1, r2): set() for r1 in RELATIONS for r2 in RELATIONS}
     rel = {(a, b): relation(a, b) for a in ivs for b in ivs}
     for a in ivs:
         for b in ivs:
