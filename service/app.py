@@ -18,6 +18,7 @@ ROUTERS = (
     "service.routes.health",
     "service.routes.memories",
     "service.routes.narrative",
+    "service.routes.knowledge",
     "service.routes.poses",
     "service.routes.query",
     "service.routes.analytics",

@@ -1,0 +1,21 @@
+"""Reasoning over a memory's knowledge: HermiT consistency of asserted + derived individuals."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+from fastapi.concurrency import run_in_threadpool
+
+from ontology.reasoner import check_consistency
+from service.deps import StoreDep, require_memory
+
+router = APIRouter(tags=["knowledge"])
+
+
+@router.get("/memories/{memory_id}/consistency", summary="Run HermiT over the memory's individuals")
+async def consistency(memory_id: str, store: StoreDep) -> dict[str, Any]:
+    require_memory(store, memory_id)
+    memory = store.load_memory(memory_id)
+    report = await run_in_threadpool(check_consistency, memory, store.derived(memory_id))
+    return {"memory": memory_id, **report}
