@@ -30,6 +30,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
+from functools import cache
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -110,17 +111,20 @@ def screen(text: str) -> str:
 
 
 # ------------------------------------------------------------------------------ the graph
-def graph_ntriples(store: Any, memory_id: str) -> bytes:
-    """TBox + asserted + derived individuals of a stored memory, as N-Triples."""
-    import rdflib
-
+@cache
+def tbox_ntriples() -> bytes:
     from ontology.loader import tbox_graph
+
+    return tbox_graph().serialize(format="nt", encoding="utf-8")
+
+
+def graph_ntriples(store: Any, memory_id: str) -> bytes:
+    """TBox + asserted + derived individuals of a stored memory, as N-Triples (two serialisations
+    concatenated: N-Triples is line-based, and merging rdflib graphs first costs more than both)."""
     from ontology.rdf_export import memory_graph
 
-    graph = rdflib.Graph()
-    graph += tbox_graph()
-    graph += memory_graph(store.load_memory(memory_id), store.derived(memory_id))
-    return graph.serialize(format="nt", encoding="utf-8")
+    abox = memory_graph(store.load_memory(memory_id), store.derived(memory_id))
+    return tbox_ntriples() + b"\n" + abox.serialize(format="nt", encoding="utf-8")
 
 
 def memory_prefixes(memory_id: str) -> dict[str, str]:
