@@ -63,6 +63,7 @@ class MemoryContext:
     poses: Callable[[str], PoseService]
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     actions: dict[str, dict[str, Any]] = field(default_factory=dict)
+    _service: PoseService | None = None
 
     @classmethod
     def load(cls, store: Store, memory_id: str, poses: Callable[[str], PoseService]) -> MemoryContext:
@@ -75,7 +76,10 @@ class MemoryContext:
         return ctx
 
     def pose_service(self) -> PoseService:
-        return self.poses(self.memory_id)
+        """Asked of `poses` once per memory and query (it may read the header to pick a cached one)."""
+        if self._service is None:
+            self._service = self.poses(self.memory_id)
+        return self._service
 
     def entity_interval(self, entity_id: str) -> Window | None:
         """[start, end] of any narrative item with this id (an open end: the memory's end)."""
@@ -95,16 +99,13 @@ def parent_of(item: Mapping[str, Any]) -> str | None:
 
 
 def ancestors(ctx: MemoryContext, item: Mapping[str, Any]) -> Iterable[str]:
+    """Enclosing actions from the nearest up (a cycle in the data stops the walk)."""
     seen: set[str] = set()
     node = parent_of(item)
     while node is not None and node not in seen:
         yield node
         seen.add(node)
         node = parent_of(ctx.actions.get(node, {}))
-
-
-def has_role(item: Mapping[str, Any], role: str, obj: str | None, ctx: MemoryContext) -> bool:
-    return bool(role_players(item, role, obj, ctx))
 
 
 def role_players(item: Mapping[str, Any], role: str, obj: str | None, ctx: MemoryContext) -> list[str]:
@@ -150,7 +151,7 @@ FILTERS: dict[str, Predicate] = {
     "parent": lambda ctx, it, v, f: parent_of(it) == v,
     "descendant_of": lambda ctx, it, v, f: v in ancestors(ctx, it),
     "top_level": lambda ctx, it, v, f: (parent_of(it) is None) == v,
-    "role": lambda ctx, it, v, f: has_role(it, v, f.get("object"), ctx),
+    "role": lambda ctx, it, v, f: bool(role_players(it, v, f.get("object"), ctx)),
     "within": lambda ctx, it, v, f: within(it, v),
     "part_of": lambda ctx, it, v, f: part_of(ctx, it, v),
 }
