@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -29,8 +30,19 @@ def ingest_document(
     return ingest(store, parse_memory(doc, arrays), replace=replace)
 
 
+def content_id(files: Mapping[str, bytes]) -> str:
+    """A stable id for imported content, so importing the same log twice is a conflict, not a copy."""
+    digest = hashlib.sha256()
+    for name in sorted(files):
+        digest.update(name.encode() + b"\0" + files[name])
+    return digest.hexdigest()[:16]
+
+
 def ingest_import(store: Store, fmt: str, files: Mapping[str, bytes], *, replace: bool = False) -> str:
     doc, arrays = import_files(fmt, files)
+    header = doc.get("memory")
+    if isinstance(header, dict) and not header.get("id"):
+        header["id"] = content_id({k: v for k, v in files.items() if v})
     return ingest_document(store, doc, arrays, replace=replace)
 
 
