@@ -155,7 +155,7 @@ class _Stage:
 
     def leave(self, side: float, speed: float) -> None:
         hand = self.bodies["hand"]
-        self.hand_to([0.6 * side, -0.38, hand.centre[2]], speed)
+        self.hand_to([0.7 * side, -0.15, hand.centre[2]], speed)
         hand.span = (hand.span[0], self.t)
 
 
@@ -278,6 +278,7 @@ def _take(sc: _Scene) -> dict[str, str]:
 
 
 def _stir(sc: _Scene) -> dict[str, str]:
+    """The spoon rests in the cup; the hand stirs with it, lifts it out, lays it on the table."""
     rng, st = sc.rng, sc.st
     length = _u(rng, 0.07, 0.085)
     lying = np.array([length, 0.008, 0.012])
@@ -286,23 +287,20 @@ def _stir(sc: _Scene) -> dict[str, str]:
     x = _u(rng, -0.15, 0.15)
     z = sc.cz - _u(rng, 0.0, 0.1)
     cup = st.add("cup", "Cup", _rest(ch, x, z), ch)
-    spoon = st.add("spoon", "Spoon", _rest(lying, sc.spot(x, 0.22, 0.3), z - 0.02), lying)
+    spoon = st.add("spoon", "Spoon", _rest(upright, x, z, -0.02), upright)
     table = st.bodies["table"]
     sc.grasp(spoon)
-    _lift(sc, "spoon", cup, 0.05, upright)
     hand = st.bodies["hand"]
-    depth = cup.bottom - 0.02 - 2 * upright[1] - hand.half[1]
-    st.hand_to([cup.centre[0], depth, cup.centre[2]], sc.speed(), "spoon")
     radius = _u(rng, 0.008, min(0.02, ch[0] - upright[0] - 0.006))
     period = _u(rng, 0.5, 0.8)
     centre = hand.centre.copy()
     for k in range(1, 8 * int(rng.integers(2, 5)) + 1):
         a = 2 * np.pi * k / 8
-        st.hand_to(centre + radius * np.array([np.sin(a), 0, 1 - np.cos(a)]) - [0, 0, 0],
-                   2 * np.pi * radius / period, "spoon")
+        offset = radius * np.array([np.sin(a), 0.0, np.cos(a)])
+        st.hand_to(centre + offset, 2 * np.pi * radius / period, "spoon")
     _lift(sc, "spoon", cup, 0.05)
     sc.put_down("spoon", table, sc.spot(x, 0.22, 0.3), z - 0.02, lying)
-    return {"M": "spoon", "P": "table", "S": "cup"}
+    return {"M": "spoon", "P": "cup", "S": "table"}
 
 
 def _blade_and_food(sc: _Scene, big: bool) -> tuple[_Body, _Body]:
@@ -328,7 +326,7 @@ def _cut(sc: _Scene) -> dict[str, str]:
     hand = st.bodies["hand"]
     base = hand.centre.copy()
     stroke = _u(rng, 0.03, 0.05)
-    for k in range(int(rng.integers(2, 5))):
+    for _ in range(int(rng.integers(2, 5))):
         for sign in (1.0, -1.0):
             st.hand_to(base + [sign * stroke, 0, 0], _u(rng, 0.2, 0.35), "knife")
     st.hand_to(base, 0.3, "knife")
@@ -343,10 +341,10 @@ def _chop(sc: _Scene) -> dict[str, str]:
     table = st.bodies["table"]
     sc.grasp(knife)
     _lift(sc, "knife", food, 0.06)
-    for _ in range(3):
+    for _ in range(int(rng.integers(5, 7))):
         _lift(sc, "knife", food, 0.0)
-        st.wait(_u(rng, 0.15, 0.25))
-        _lift(sc, "knife", food, _u(rng, 0.05, 0.08))
+        st.wait(_u(rng, 0.1, 0.2))
+        _lift(sc, "knife", food, _u(rng, 0.04, 0.06))
     sc.put_down("knife", table, sc.spot(food.centre[0], 0.2, 0.3), knife.centre[2])
     return {"M": "knife", "P": "table", "S": "cucumber"}
 

@@ -101,18 +101,36 @@ def correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray, floa
     return ra, rb, spatial
 
 
+def role_correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray]:
+    """Rows with the same role pair (ESEC rows are labelled, SEC rows in [8] were not)."""
+    common = [r for r in a.rows if r in b.rows]
+    return (
+        np.array([a.rows.index(r) for r in common], int),
+        np.array([b.rows.index(r) for r in common], int),
+    )
+
+
+def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool) -> float:
+    """100 * LCS of the column sequences of corresponding rows / longer length * coverage."""
+    if len(ra) == 0:
+        return 0.0
+    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
+    equal = ka[:, :, None, :] == kb[:, None, :, :]  # (m, Ca, Cb, blocks)
+    match = equal.mean(axis=(0, 3)) if soft else equal.all(axis=(0, 3)).astype(float)
+    coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
+    return 100.0 * lcs_length(match) / max(ka.shape[1], kb.shape[1]) * coverage
+
+
 def lcs_details(a: Encoded, b: Encoded, soft: bool = False) -> dict[str, float]:
+    """Spatial (row) similarity and temporal similarity under the better of the two row
+    correspondences: the paper's assignment by row similarity, or equal role pairs."""
     if a.key > b.key:  # canonical order: the measure is symmetric by construction
         a, b = b, a
     if a.cells.size == 0 or b.cells.size == 0:
         return {"spatial": 0.0, "temporal": 0.0, "similarity": 0.0}
     ra, rb, spatial = correspondence(a, b)
-    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
-    equal = ka[:, :, None, :] == kb[:, None, :, :]  # (m, Ca, Cb, blocks)
-    match = equal.mean(axis=(0, 3)) if soft else equal.all(axis=(0, 3)).astype(float)
-    coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
-    temporal = 100.0 * lcs_length(match) / max(ka.shape[1], kb.shape[1]) * coverage
-    return {"spatial": spatial, "temporal": temporal, "similarity": temporal}
+    best = max(temporal(a, b, ra, rb, soft), temporal(a, b, *role_correspondence(a, b), soft))
+    return {"spatial": spatial, "temporal": best, "similarity": best}
 
 
 def lcs(a: Encoded, b: Encoded) -> float:
