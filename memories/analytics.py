@@ -322,9 +322,7 @@ def timeline_item(kind: str, item: dict[str, Any]) -> dict[str, Any]:
     """The fields a timeline or hierarchy view needs, without designators and evidence."""
     out = {k: item[k] for k in TIMELINE_KEYS if k in item}
     if kind == "actions":
-        out["failures"] = [
-            {k: f.get(k) for k in ("id", "type", "time", "handler")} for f in item.get("failures") or ()
-        ]
+        out["failures"] = [{k: f.get(k) for k in ("id", "type", "time", "handler")} for f in item.get("failures") or ()]
         out["participants"] = [p.get("object") for p in item.get("participants") or ()]
         for key in ("task", "goal"):
             if item.get(key):

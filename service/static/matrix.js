@@ -144,12 +144,12 @@
   function failureRow(r) {
     return RM.el("tr", {}, RM.el("td", {}, r.memory), RM.el("td", {}, actionLink(r.memory, r.action)),
       RM.el("td", {}, r.action_type), RM.el("td", {}, r.failure), RM.el("td", {}, r.failure_type),
-      RM.el("td", {}, RM.fmtTime(r.time)), RM.el("td", {}, r.handler || "–"));
+      RM.el("td", { class: "nowrap" }, RM.fmtTime(r.time)), RM.el("td", {}, r.handler || "–"));
   }
 
   function taskRow(r) {
     return RM.el("tr", {}, RM.el("td", {}, r.memory), RM.el("td", {}, r.task), RM.el("td", {}, r.task_type),
-      RM.el("td", {}, RM.fmtTime(r.start)), RM.el("td", {}, RM.fmtTime(r.end)),
+      RM.el("td", { class: "nowrap" }, RM.fmtTime(r.start)), RM.el("td", { class: "nowrap" }, RM.fmtTime(r.end)),
       RM.el("td", {}, actionLink(r.memory, r.action)), RM.el("td", {}, r.action_type), RM.el("td", {}, r.rule));
   }
 

@@ -45,12 +45,12 @@
     return RM.el("tr", { "data-id": m.id },
       RM.el("td", {}, box),
       RM.el("td", {}, RM.el("a", { href: `/ui/memories/${id}` }, m.name || m.id), RM.el("div", { class: "hint" }, m.id)),
-      RM.el("td", {}, m.agent || "–"), RM.el("td", {}, m.environment || "–"),
-      RM.el("td", {}, RM.fmtTime(m.start)), RM.el("td", { class: "num" }, duration(m)),
+      RM.el("td", {}, m.agent || "–"), RM.el("td", { class: "opt" }, m.environment || "–"),
+      RM.el("td", { class: "opt nowrap" }, RM.fmtTime(m.start)), RM.el("td", { class: "num" }, duration(m)),
       RM.el("td", { class: "num" }, RM.fmtNum(c.actions ?? 0)),
       RM.el("td", { class: "num" }, RM.fmtNum(c.failures ?? 0)),
-      RM.el("td", { class: "num" }, RM.fmtNum(c.events ?? 0)),
-      RM.el("td", {}, RM.el("a", { href: `/ui/errors?memory=${id}` }, "errors"), " · ",
+      RM.el("td", { class: "num opt" }, RM.fmtNum(c.events ?? 0)),
+      RM.el("td", { class: "nowrap" }, RM.el("a", { href: `/ui/errors?memory=${id}` }, "errors"), " · ",
         RM.el("a", { href: `/ui/reasoning?memory=${id}` }, "reasoning"), " · ",
         RM.el("a", { href: `/ui/summary?memory=${id}` }, "summary")));
   }
@@ -58,8 +58,10 @@
   function render(page) {
     const heads = ["", "Name", "Agent", "Environment", "Start", "Duration", "Actions", "Failures", "Events", "Analyse"];
     const numeric = new Set(["Duration", "Actions", "Failures", "Events"]);
+    const optional = new Set(["Environment", "Start", "Events"]);
+    const klass = (h) => [numeric.has(h) ? "num" : "", optional.has(h) ? "opt" : ""].join(" ").trim() || null;
     table.replaceChildren(
-      RM.el("thead", {}, RM.el("tr", {}, heads.map((h) => RM.el("th", { scope: "col", class: numeric.has(h) ? "num" : null }, h)))),
+      RM.el("thead", {}, RM.el("tr", {}, heads.map((h) => RM.el("th", { scope: "col", class: klass(h) }, h)))),
       RM.el("tbody", {}, page.items.map(memoryRow)));
     table.hidden = page.items.length === 0;
     table.dataset.total = page.total;

@@ -20,14 +20,20 @@
     { title: "The longest event", lang: "json", query: { find: { events: {} }, aggregate: "longest" } },
     { title: "Participants of each action", lang: "json", query: { find: { actions: {} }, aggregate: "participants" } },
     { title: "How many actions per memory?", lang: "json", query: { find: { actions: {} }, aggregate: "count", group_by: "memory" } },
-    { title: "SPARQL: actions and their types", lang: "sparql",
+    { title: "Actions and their types (SPARQL)", lang: "sparql",
       query: "PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>\nSELECT ?action ?type WHERE { ?action rdf:type ?type } LIMIT 50" },
   ];
 
+  /** A server example {title, language, query} -> {title, lang, query text, memory}. */
   function normaliseExample(e) {
-    const text = e.query ?? e.json ?? e.sparql ?? e.body;
+    let text = e.query ?? e.json ?? e.sparql ?? e.body;
     const lang = e.lang || e.language || (e.sparql || typeof text === "string" ? "sparql" : "json");
-    return { title: e.title || e.question || e.name || "example", lang, query: text };
+    let memory = e.memory || null;
+    if (lang === "sparql" && text && typeof text === "object") {
+      memory = text.memory || memory;
+      text = text.query;
+    }
+    return { title: e.title || e.question || e.name || "example", question: e.question, lang, query: text, memory };
   }
 
   async function examples() {
@@ -42,14 +48,15 @@
   function setQuery(ex) {
     form.elements.lang.value = ex.lang === "sparql" ? "sparql" : "json";
     form.elements.q.value = typeof ex.query === "string" ? ex.query : JSON.stringify(ex.query, null, 2);
+    if (ex.memory) form.elements.memory.value = ex.memory;
   }
 
   async function showExamples() {
     const { source, list } = await examples();
     const ul = document.getElementById("examples");
     ul.replaceChildren(...list.map((ex, i) => RM.el("li", {},
-      RM.el("button", { type: "button", "data-example": i, title: `${ex.lang} example (${source})` },
-        ex.lang === "sparql" ? "SPARQL · " : "", ex.title))));
+      RM.el("button", { type: "button", "data-example": i, "data-lang": ex.lang, title: ex.question || `${ex.lang} example (${source})` },
+        ex.lang === "sparql" && !/sparql/i.test(ex.title) ? "SPARQL · " : "", ex.title))));
     ul.addEventListener("click", (ev) => {
       const b = ev.target.closest("[data-example]");
       if (b) setQuery(list[Number(b.dataset.example)]);
@@ -60,7 +67,7 @@
   // ------------------------------------------------------------------ results
   function cellText(v) {
     if (v === null || v === undefined) return "–";
-    if (typeof v === "number") return RM.fmtNum(v);
+    if (typeof v === "number") return Math.abs(v) > 1e8 ? v.toFixed(3) : RM.fmtNum(v);
     if (typeof v !== "object") return String(v);
     if (Array.isArray(v.position)) return `(${v.position.map((x) => RM.fmtNum(x, 3)).join(", ")})`;
     if (v.value !== undefined && v.type) return String(v.value);
