@@ -32,6 +32,9 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
+        from service.routes.query import close_sparql
+
+        close_sparql(app)
         if store is None:
             app.state.store.close()
 

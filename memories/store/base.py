@@ -7,6 +7,7 @@ the complete new one, never a mixture (each backend says how in its module docst
 
 from __future__ import annotations
 
+import uuid
 from abc import ABC, abstractmethod
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
@@ -17,6 +18,8 @@ from memories import series
 from memories.model import DERIVED_KINDS, ITEM_KINDS, Memory, item_interval
 
 KINDS = ITEM_KINDS + DERIVED_KINDS
+#: header keys the store adds; they are not part of the uploaded v1 `memory` header.
+STORE_ONLY_KEYS = ("format", "counts", "series", "extra", "stored_at", "revision")
 
 
 class StoreError(RuntimeError):
@@ -77,7 +80,13 @@ def memory_header(memory: Memory, derived: Mapping[str, list[dict]], infos: list
         "series": [i.as_dict() for i in infos],
         "extra": extra,
         "stored_at": datetime.now(UTC).isoformat(timespec="seconds"),
+        "revision": new_revision(),
     }
+
+
+def new_revision() -> str:
+    """Changes with every write of a memory (upload or re-derivation), for cache keys."""
+    return uuid.uuid4().hex
 
 
 def split_memory(
@@ -169,7 +178,7 @@ class Store(ABC):
         head = self.header(memory_id)
         if head is None:
             raise MemoryNotFound(memory_id)
-        header = {k: v for k, v in head.items() if k not in ("format", "counts", "series", "extra", "stored_at")}
+        header = {k: v for k, v in head.items() if k not in STORE_ONLY_KEYS}
         doc: dict[str, Any] = {"format": head["format"], "memory": header}
         for kind in ITEM_KINDS:
             doc[kind] = self.items(memory_id, kind)

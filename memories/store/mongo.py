@@ -61,6 +61,7 @@ from memories.store.base import (
     Store,
     StoreError,
     item_rows,
+    new_revision,
     split_memory,
 )
 
@@ -279,6 +280,7 @@ class MongoStore(Store):
         for k in kinds:
             update[f"gens.{k}"] = gen
             update[f"head.counts.{k}"] = len(derived[k])
+        update["head.revision"] = new_revision()
 
         def commit() -> None:
             res = self._headers.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})

@@ -25,6 +25,7 @@ from memories.store.base import (
     MemoryNotFound,
     Store,
     item_rows,
+    new_revision,
     split_memory,
 )
 
@@ -157,6 +158,7 @@ class SQLiteStore(Store):
                 conn.execute("DELETE FROM items WHERE memory=? AND kind=?", (memory_id, kind))
                 self._insert_items(conn, memory_id, item_rows(kind, items))
                 head["counts"][kind] = len(items)
+            head["revision"] = new_revision()
             self._put_header(conn, head)
 
     def delete_memory(self, memory_id: str) -> bool:
