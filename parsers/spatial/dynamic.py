@@ -36,6 +36,33 @@ def reference_frames(copresent: np.ndarray, theta: int) -> np.ndarray:
     return np.where(first & nxt_ok, np.broadcast_to(nxt, ref.shape), ref)
 
 
+def pair_distance(centre: np.ndarray) -> np.ndarray:
+    """Centroid distance Ω per (F, N, N)."""
+    diff = centre[:, :, None, :] - centre[:, None, :, :]
+    return np.sqrt(np.einsum("fijk,fijk->fij", diff, diff))
+
+
+def displacement(centre: np.ndarray, early: np.ndarray, late: np.ndarray, theta: int) -> tuple:
+    """How far subject and object moved over each pair's window, (F, N, N) each.
+
+    Most windows are the standard [f - Θ, f]; those use per-object displacements (F, N) and
+    only the clipped windows (object appearing, first frames) gather per pair.
+    """
+    n_f, n = centre.shape[:2]
+    f = np.arange(n_f)
+    std_early = np.maximum(f - theta, 0)
+    per_object = np.linalg.norm(centre - centre[std_early], axis=-1)  # (F, N)
+    moved_i = np.broadcast_to(per_object[:, :, None], early.shape).copy()
+    moved_j = np.broadcast_to(per_object[:, None, :], early.shape).copy()
+    odd = np.nonzero((early != std_early[:, None, None]) | (late != f[:, None, None]))
+    if odd[0].size:
+        _, ii, jj = odd
+        e, lt = early[odd], late[odd]
+        moved_i[odd] = np.linalg.norm(centre[lt, ii] - centre[e, ii], axis=-1)
+        moved_j[odd] = np.linalg.norm(centre[lt, jj] - centre[e, jj], axis=-1)
+    return moved_i, moved_j
+
+
 def dynamic(
     centre: np.ndarray,
     t: np.ndarray,
@@ -43,33 +70,28 @@ def dynamic(
     neighbours: np.ndarray,
     tol: Tolerances,
     fps: float,
+    dist: np.ndarray | None = None,
 ) -> np.ndarray:
     """Codes A/GC/MA/MT/HT/S per (F, N, N)."""
     theta = tol.frames_for(tol.theta_frames, fps)
     copresent = touching > 0
     ref = reference_frames(copresent, theta)
-    f = np.broadcast_to(np.arange(t.shape[0]).reshape(-1, 1, 1), ref.shape)
+    f = np.arange(t.shape[0]).reshape(-1, 1, 1)
     early, late = np.minimum(ref, f), np.maximum(ref, f)
-    dist = np.linalg.norm(centre[:, :, None, :] - centre[:, None, :, :], axis=-1)
+    dist = pair_distance(centre) if dist is None else dist
     delta = np.take_along_axis(dist, late, 0) - np.take_along_axis(dist, early, 0)
     span = np.abs(t[late] - t[early])
     tau = tol.dynamic_per_second * span
     move_tau = tol.moving_per_second * span
-    # displacement of each object over each pair's window (subject on axis 1, object on axis 2)
-    n = centre.shape[1]
-    c_i_late = np.take_along_axis(centre[:, :, None, :], late[..., None], 0)
-    c_i_early = np.take_along_axis(centre[:, :, None, :], early[..., None], 0)
-    c_j_late = np.take_along_axis(centre[:, None, :, :], late[..., None], 0)
-    c_j_early = np.take_along_axis(centre[:, None, :, :], early[..., None], 0)
-    moved_i = np.linalg.norm(c_i_late - c_i_early, axis=-1) > move_tau
-    moved_j = np.linalg.norm(c_j_late - c_j_early, axis=-1) > move_tau
+    d_i, d_j = displacement(centre, early, late, theta)
+    moved = (d_i > move_tau) & (d_j > move_tau)
     p1 = (np.take_along_axis(touching, late, 0) == 2) & (np.take_along_axis(touching, early, 0) == 2)
     codes = np.full(ref.shape, CODE["S"], np.int8)
     codes[delta < -tau] = CODE["GC"]
     codes[delta > tau] = CODE["MA"]
-    codes[p1 & ~(moved_i & moved_j)] = CODE["HT"]
-    codes[p1 & moved_i & moved_j] = CODE["MT"]
+    codes[p1 & ~moved] = CODE["HT"]
+    codes[p1 & moved] = CODE["MT"]
     codes[~(copresent & neighbours)] = CODE["A"]
-    idx = np.arange(n)
+    idx = np.arange(centre.shape[1])
     codes[:, idx, idx] = CODE["A"]
     return codes

@@ -17,14 +17,28 @@ from parsers.spatial.esec import n_columns, prefix
 from parsers.spatial.similarity import SIMILARITIES, encode
 
 
-def predict_online(model: Any, esec: dict[str, Any], tie: float = 1e-9) -> list[dict[str, Any]]:
-    """One entry per column: {column, time, candidates, chosen, similarity}."""
+def _exemplar_prefix(model: Any, k: int, n: int, cache: dict) -> Any:
+    key = (id(model), k, n)
+    if key not in cache:
+        cache[key] = encode(prefix(model.exemplars_[k], n), model.blocks)
+    return cache[key]
+
+
+def predict_online(
+    model: Any, esec: dict[str, Any], tie: float = 1e-9, cache: dict | None = None
+) -> list[dict[str, Any]]:
+    """One entry per column: {column, time, candidates, chosen, similarity}.
+
+    `cache` (any dict, reused across calls with the same model) keeps encoded exemplar
+    prefixes, which every observed chain needs again.
+    """
     fn = SIMILARITIES[model.similarity]
+    cache = {} if cache is None else cache
     steps = []
     for n in range(1, n_columns(esec) + 1):
         part = encode(prefix(esec, n), model.blocks)
         sims = np.array(
-            [fn(part, encode(prefix(ex, n), model.blocks)) for ex in model.exemplars_]
+            [fn(part, _exemplar_prefix(model, k, n, cache)) for k in range(len(model.exemplars_))]
         )
         scores = {c: float(sims[model.labels_ == c].max()) for c in model.classes_}
         best = max(scores.values())
@@ -53,9 +67,11 @@ def prediction_time(steps: Sequence[dict[str, Any]], truth: str, start: float, e
     return float(np.clip((steps[first]["time"] - start) / max(end - start, 1e-9), 0.0, 1.0))
 
 
-def predict(model: Any, esec: dict[str, Any], truth: str | None = None) -> dict[str, Any]:
+def predict(
+    model: Any, esec: dict[str, Any], truth: str | None = None, cache: dict | None = None
+) -> dict[str, Any]:
     """Per-column candidates and, when the true label is given, the prediction time."""
-    steps = predict_online(model, esec)
+    steps = predict_online(model, esec, cache=cache)
     out: dict[str, Any] = {"columns": steps, "label": steps[-1]["chosen"] if steps else None}
     if truth is not None:
         out["prediction_time"] = prediction_time(steps, truth, esec["start"], esec["end"])

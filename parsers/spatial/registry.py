@@ -9,8 +9,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from parsers.spatial import dynamic as _dynamic
 from parsers.spatial import static as _static
 from parsers.spatial import touching as _touching
@@ -31,8 +29,8 @@ def _touching_calculus(ctx: Context) -> None:
     gap = _touching.aabb_gap(scene.lo, scene.hi)
     ctx["gap"] = gap
     ctx["touching"] = _touching.touching(scene, tol, ctx.get("contacts", ()), gap)
-    centre = scene.centre
-    dist = np.linalg.norm(centre[:, :, None, :] - centre[:, None, :, :], axis=-1)
+    dist = _dynamic.pair_distance(scene.centre)
+    ctx["distance"] = dist
     ctx["neighbours"] = (dist <= tol.neighbour) | (ctx["touching"] == _touching.T)
 
 
@@ -54,7 +52,13 @@ def _between_calculus(ctx: Context) -> None:
 def _dynamic_calculus(ctx: Context) -> None:
     scene = ctx["scene"]
     ctx["dynamic"] = _dynamic.dynamic(
-        scene.centre, scene.t, ctx["touching"], ctx["neighbours"], ctx["tol"], scene.fps
+        scene.centre,
+        scene.t,
+        ctx["touching"],
+        ctx["neighbours"],
+        ctx["tol"],
+        scene.fps,
+        ctx.get("distance"),
     )
 
 
