@@ -160,3 +160,22 @@ def test_cell_reasoning_summary_timeline_endpoints(client: TestClient):
     assert [a["id"] for a in tl["actions"]] == ["a1", "a2", "a3"] and len(tl["events"]) == 4
     assert client.get("/analytics/memories/nope/timeline").status_code == 404
     assert client.get("/analytics/memories/a/esec?action=a1").json()["total"] == 0
+
+
+# ----------------------------------------------------------------------------- dashboard shells
+@pytest.mark.parametrize("path", ["/ui/memories", "/ui/errors?memory=a,b", "/ui/reasoning", "/ui/summary", "/ui/query"])
+def test_ui_pages_are_html_shells(client: TestClient, path: str):
+    r = client.get(path)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    assert "/ui/static/common.js" in r.text and "https://" not in r.text  # nothing from the internet
+
+
+def test_ui_memory_page_static_files_and_plotly_from_its_package(client: TestClient):
+    assert client.get("/ui/memories/a").status_code == 200
+    assert client.get("/ui/memories/nope").status_code == 404
+    js = client.get("/ui/static/vendor/plotly.min.js")
+    assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript") and len(js.content) > 1e6
+    assert client.get("/ui/static/app.css").headers["content-type"].startswith("text/css")
+    assert client.get("/ui/static/%2E%2E/routes/ui.py").status_code == 404
+    assert client.get("/ui/static/nothere.js").status_code == 404
+    assert client.get("/ui/", follow_redirects=False).headers["location"] == "/ui/memories"

@@ -14,6 +14,9 @@
     ["actions", "action"], ["activities", "activity"], ["motions", "motion"], ["derived_motions", "derived motion"],
     ["situations", "situation"], ["reasoning", "reasoning"],
   ];
+  const SHORT = {
+    action: "A", activity: "Act", motion: "M", "derived motion": "DM", situation: "S", reasoning: "R", event: "E", failure: "F",
+  };
   const KIND_COLORS = {
     activities: "#009E73", motions: "#CC79A7", derived_motions: "#56B4E9", situations: "#F0E442", reasoning: "#E69F00",
   };
@@ -30,7 +33,10 @@
   const fmtRel = (t) => (t === null || t === undefined ? "–" : `${RM.fmtNum(t - t0, 2)} s`);
 
   // ------------------------------------------------------------------ timeline
-  function lane(kindLabel, type) { return `${kindLabel}: ${type}`; }
+  /** Lane label; on a phone the kind is abbreviated (A action, Act activity, M motion, S situation, …). */
+  function lane(kindLabel, type) {
+    return window.innerWidth > 760 ? `${kindLabel}: ${type}` : `${SHORT[kindLabel] || kindLabel} ${type}`.slice(0, 26);
+  }
 
   function barTrace(kind, kindLabel, name, items, color, minWidth) {
     const timed = items.filter((i) => i.start !== null && i.start !== undefined);
@@ -86,7 +92,8 @@
       barmode: "overlay", height: Math.min(140 + 22 * lanes.length, 2400), margin: { t: 10, l: 10, r: 10, b: 40 },
       xaxis: { title: { text: "seconds from start" }, range: [0, Math.max(tEnd - t0, minWidth)] },
       yaxis: { automargin: true, type: "category", categoryorder: "array", categoryarray: lanes, autorange: "reversed", fixedrange: true },
-      legend: { orientation: "h", y: 1.02, yanchor: "bottom" }, hovermode: "closest", bargap: 0.25,
+      legend: { orientation: "h", y: 1.02, yanchor: "bottom" }, showlegend: window.innerWidth > 760,
+      hovermode: "closest", bargap: 0.25,
     };
     Plotly.newPlot(div, traces, layout, RM.PLOTLY_CONFIG);
     div.on("plotly_click", (ev) => {

@@ -32,10 +32,10 @@ const Trajectory = (() => {
 
   function layout(title, xTitle, yTitle) {
     return {
-      title: { text: title, font: { size: 14 } }, margin: { t: 40, l: 55, r: 15, b: 45 },
+      title: { text: title, font: { size: 14 } }, margin: { t: 40, l: 55, r: 15, b: 90 },
       xaxis: { title: { text: xTitle }, zeroline: false },
       yaxis: { title: { text: yTitle }, scaleanchor: "x", scaleratio: 1, zeroline: false },
-      legend: { orientation: "h", y: -0.15 }, hovermode: "closest",
+      legend: { orientation: "h", x: 0, y: 0, yref: "container", yanchor: "bottom" }, hovermode: "closest",
     };
   }
 
