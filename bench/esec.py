@@ -128,7 +128,7 @@ def extraction(quick: bool, rng) -> dict[str, float]:
         for f in loop_frames for i in range(n) for j in range(n) if i != j
     ]
     agree = float(np.mean([a == b for a, b in zip(vec, loop, strict=True)]))
-    cloud_frames = 2_000 if quick else n_frames
+    cloud_frames = 1_000 if quick else n_frames
     cscene = random_scene(n_obj, cloud_frames, rng, points=64)
     t0 = time.perf_counter()
     relation_arrays(cscene, DEFAULT)
@@ -176,7 +176,7 @@ def recognition(quick: bool) -> dict[str, float]:
     sec = ESECModel(blocks=("touching",)).fit(Xtr, ytr)
     out["sec_accuracy"] = cluster_accuracy(sec.cluster(Xte, order=order), yte)
     out["sec_nn_accuracy"] = sec.score(Xte, yte)
-    subset = range(0, len(Xte), 8) if quick else range(len(Xte))
+    subset = range(0, len(Xte), 12) if quick else range(len(Xte))
     cache: dict = {}
     times = [
         predict(model, Xte[i], truth=yte[i], cache=cache)["prediction_time"]
