@@ -22,6 +22,7 @@ ROUTERS = (
     "service.routes.poses",
     "service.routes.query",
     "service.routes.analytics",
+    "service.routes.esec",
     "service.routes.ui",
 )
 

@@ -1,0 +1,109 @@
+"""Selecting spatial-relation intervals (derived kind `relations`) of a memory.
+
+"When was the cup above the bowl?" is `RelationSelection(subject="cup_1", object="bowl_1",
+relation="Above")`. Subject and object are object ids or ontology types (subclasses match, as
+in the narrative listings). Relations are matched by name (`Above`) or ESEC symbol (`Ab`).
+Symmetric relations (Touching, GettingClose, …) are stored once per unordered pair, so they
+match with subject and object swapped; for the ternary `Between` (subject between objects
+`objects[1]` and `objects[2]`) the object may be either of the two.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from dataclasses import dataclass
+from typing import Any
+
+from memories.query.narrative import type_closure
+from memories.store.base import Store
+from parsers.allen import holds_during, occurs_during
+from parsers.spatial.streams import SYMMETRIC
+from parsers.spatial.vocab import NAMES
+
+#: every relation name a record can carry
+RELATION_NAMES: tuple[str, ...] = tuple(dict.fromkeys(NAMES.values()))
+
+
+class UnknownRelation(ValueError):
+    """A relation that is neither a record name nor an ESEC symbol."""
+
+
+@dataclass(frozen=True)
+class RelationSelection:
+    subject: str | None = None
+    object: str | None = None
+    relations: tuple[str, ...] = ()  # names; empty = every relation
+    during: tuple[float, float] | None = None  # holds during: the interval covers the window
+    occurs: tuple[float, float] | None = None  # occurs during: closed intersection
+
+
+def relation_names(values: Collection[str]) -> tuple[str, ...]:
+    """Names for names or symbols, case-insensitively (`ab`, `Above` -> `Above`)."""
+    lookup = {n.lower(): n for n in RELATION_NAMES} | {s.lower(): n for s, n in NAMES.items()}
+    out = []
+    for v in values:
+        if v.lower() not in lookup:
+            raise UnknownRelation(v)
+        out.append(lookup[v.lower()])
+    return tuple(dict.fromkeys(out))
+
+
+class _ObjectMatcher:
+    """Does an object id match what the user asked for (an id or a type with its subclasses)?"""
+
+    def __init__(self, wanted: str, objects: dict[str, dict[str, Any]]) -> None:
+        self.wanted = wanted
+        self.objects = objects
+        self.classes = type_closure(wanted) if wanted not in objects else set()
+
+    def __call__(self, oid: str) -> bool:
+        return oid == self.wanted or self.objects.get(oid, {}).get("type") in self.classes
+
+
+def _role_options(record: dict[str, Any]) -> list[tuple[str, list[str]]]:
+    """(subject, possible objects) readings of a record, swapped for symmetric relations."""
+    subj, obj = record["subject"], record["object"]
+    if record["relation"] == "Between":
+        return [(subj, list(record.get("objects") or [subj, obj])[1:])]
+    if record["relation"] in SYMMETRIC:
+        return [(subj, [obj]), (obj, [subj])]
+    return [(subj, [obj])]
+
+
+def _keep(
+    record: dict[str, Any], sel: RelationSelection, subj: _ObjectMatcher | None, obj: _ObjectMatcher | None
+) -> bool:
+    if sel.relations and record.get("relation") not in sel.relations:
+        return False
+    readings = _role_options(record)
+    if not any((subj is None or subj(s)) and (obj is None or any(obj(o) for o in os)) for s, os in readings):
+        return False
+    iv = (record["start"], record["end"])
+    if sel.during is not None and not holds_during(iv, sel.during):
+        return False
+    return not (sel.occurs is not None and not occurs_during(iv, sel.occurs))
+
+
+def with_types(record: dict[str, Any], objects: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The listing shape: the stored record plus the types of subject and object."""
+    out = dict(record)
+    out["subject_type"] = objects.get(record["subject"], {}).get("type")
+    out["object_type"] = objects.get(record["object"], {}).get("type")
+    return out
+
+
+def select_relations(store: Store, memory_id: str, sel: RelationSelection = RelationSelection()) -> list[dict]:
+    """Relation intervals of a memory matching `sel`, in time order."""
+    objects = {o["id"]: o for o in store.items(memory_id, "objects")}
+    subj = _ObjectMatcher(sel.subject, objects) if sel.subject else None
+    obj = _ObjectMatcher(sel.object, objects) if sel.object else None
+    bounds = sel.occurs or sel.during
+    records = store.items(
+        memory_id,
+        "relations",
+        t_min=None if bounds is None else bounds[0],
+        t_max=None if bounds is None else bounds[1],
+    )
+    rows = [with_types(r, objects) for r in records if _keep(r, sel, subj, obj)]
+    rows.sort(key=lambda r: (r["start"], r["subject"], r["object"], r["relation"]))
+    return rows
