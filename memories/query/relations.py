@@ -5,7 +5,9 @@ relation="Above")`. Subject and object are object ids or ontology types (subclas
 in the narrative listings). Relations are matched by name (`Above`) or ESEC symbol (`Ab`).
 Symmetric relations (Touching, GettingClose, …) are stored once per unordered pair, so they
 match with subject and object swapped; for the ternary `Between` (subject between objects
-`objects[1]` and `objects[2]`) the object may be either of the two.
+`objects[1]` and `objects[2]`) the object may be either of the two. Record times are on the
+spatial timeline, rounded to 1 µs, so windows are compared with that tolerance (a window ending
+at the memory's unrounded end still lies within a relation holding to the last frame).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from parsers.spatial.vocab import NAMES
 
 #: every relation name a record can carry
 RELATION_NAMES: tuple[str, ...] = tuple(dict.fromkeys(NAMES.values()))
+#: the rounding of relation-record times (seconds)
+TIME_TOLERANCE = 1e-6
 
 
 class UnknownRelation(ValueError):
@@ -78,7 +82,7 @@ def _keep(
     readings = _role_options(record)
     if not any((subj is None or subj(s)) and (obj is None or any(obj(o) for o in os)) for s, os in readings):
         return False
-    iv = (record["start"], record["end"])
+    iv = (record["start"] - TIME_TOLERANCE, record["end"] + TIME_TOLERANCE)
     if sel.during is not None and not holds_during(iv, sel.during):
         return False
     return not (sel.occurs is not None and not occurs_during(iv, sel.occurs))
@@ -101,8 +105,8 @@ def select_relations(store: Store, memory_id: str, sel: RelationSelection = Rela
     records = store.items(
         memory_id,
         "relations",
-        t_min=None if bounds is None else bounds[0],
-        t_max=None if bounds is None else bounds[1],
+        t_min=None if bounds is None else bounds[0] - TIME_TOLERANCE,
+        t_max=None if bounds is None else bounds[1] + TIME_TOLERANCE,
     )
     rows = [with_types(r, objects) for r in records if _keep(r, sel, subj, obj)]
     rows.sort(key=lambda r: (r["start"], r["subject"], r["object"], r["relation"]))

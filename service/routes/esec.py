@@ -163,6 +163,24 @@ class PredictBody(_Body):
     label: str | None = Field(None, min_length=1, description="the true class, for the prediction time")
 
 
+def _inline(node: Any, defs: dict[str, Any]) -> Any:
+    if isinstance(node, dict):
+        ref = node.get("$ref", "")
+        if ref.startswith("#/$defs/"):
+            return _inline(defs[ref.removeprefix("#/$defs/")], defs)
+        return {k: _inline(v, defs) for k, v in node.items() if k != "$defs"}
+    if isinstance(node, list):
+        return [_inline(v, defs) for v in node]
+    return node
+
+
+def documented(cls: type[BaseModel]) -> dict[str, Any]:
+    """`openapi_extra` describing a JSON body the route reads itself (for its own pointers)."""
+    schema = cls.model_json_schema()
+    body = _inline(schema, schema.get("$defs", {}))
+    return {"requestBody": {"required": True, "content": {"application/json": {"schema": body}}}}
+
+
 # ------------------------------------------------------------------------------ chains
 def check_esec(value: dict[str, Any], where: str) -> dict[str, Any]:
     """An inline ESEC object with consistent shapes and known symbols, or a pointed 422."""
@@ -172,7 +190,7 @@ def check_esec(value: dict[str, Any], where: str) -> dict[str, Any]:
 
     rows, times = value.get("rows"), value.get("times")
     if not isinstance(rows, list) or not all(isinstance(r, list) and len(r) == 2 for r in rows):
-        raise bad("/rows", "must be a list of role pairs such as [\"H\", \"M\"]")
+        raise bad("/rows", 'must be a list of role pairs such as ["H", "M"]')
     if not isinstance(times, list) or not all(isinstance(t, int | float) for t in times):
         raise bad("/times", "must be a list of column times in seconds")
     present = [b for b in BLOCK_NAMES if b in value]
@@ -230,8 +248,19 @@ def resolve_all(store: Store, refs: Sequence[str | dict[str, Any]], where: str) 
 # ------------------------------------------------------------------------------ models
 def model_summary(doc: dict[str, Any]) -> dict[str, Any]:
     """What callers see of a model (not its exemplar chains)."""
-    keys = ("name", "epsilon", "epsilon_min", "epsilon_robust", "rule", "percentile", "similarity", "blocks",
-            "classes", "counts", "trained_at")
+    keys = (
+        "name",
+        "epsilon",
+        "epsilon_min",
+        "epsilon_robust",
+        "rule",
+        "percentile",
+        "similarity",
+        "blocks",
+        "classes",
+        "counts",
+        "trained_at",
+    )
     return {k: doc.get(k) for k in keys}
 
 
@@ -383,7 +412,11 @@ def merged_memory(current: Memory, upload: GeometryUpload, replace: bool) -> Mem
     return memory
 
 
-@router.post("/memories/{memory_id}/geometry", summary="Add (or replace) geometry tracks and contacts; re-derive")
+@router.post(
+    "/memories/{memory_id}/geometry",
+    openapi_extra=documented(GeometryBody),
+    summary="Add (or replace) geometry tracks and contacts; re-derive",
+)
 async def upload_geometry(memory_id: str, request: Request, store: StoreDep, replace: bool = False) -> dict[str, Any]:
     require_memory(store, memory_id)
     upload = await read_geometry_upload(request)
@@ -409,19 +442,31 @@ async def body_of(request: Request) -> Any:
     return loads(await request.body())
 
 
-@router.post("/esec/similarity", summary="Similarity (0-100) of two ESECs, given inline or by memory")
+@router.post(
+    "/esec/similarity",
+    openapi_extra=documented(SimilarityBody),
+    summary="Similarity (0-100) of two ESECs, given inline or by memory",
+)
 async def post_similarity(request: Request, store: StoreDep) -> dict[str, Any]:
     body = validated(SimilarityBody, await body_of(request))
 
     def run() -> dict[str, Any]:
         a, b = resolve(store, body.a, "/a"), resolve(store, body.b, "/b")
-        return {"similarity": chain_similarity(a, b, body.method, tuple(body.blocks)), "method": body.method,
-                "blocks": list(body.blocks)}
+        return {
+            "similarity": chain_similarity(a, b, body.method, tuple(body.blocks)),
+            "method": body.method,
+            "blocks": list(body.blocks),
+        }
 
     return await run_in_threadpool(run)
 
 
-@router.post("/esec/models", status_code=201, summary="Train and store an ESEC model from labelled memories")
+@router.post(
+    "/esec/models",
+    status_code=201,
+    openapi_extra=documented(ModelBody),
+    summary="Train and store an ESEC model from labelled memories",
+)
 async def post_model(request: Request, store: StoreDep, replace: bool = False) -> dict[str, Any]:
     body = validated(ModelBody, await body_of(request))
     if not replace and store.get_doc(MODELS, body.name) is not None:
@@ -454,7 +499,11 @@ def cluster_labels(model: ESECModel, chains: list[dict], clusters: list[list[int
     return [Counter(predicted[i] for i in c).most_common(1)[0][0] for c in clusters]
 
 
-@router.post("/esec/cluster", summary="Online clustering (ESEC paper Fig. 7) in the given order")
+@router.post(
+    "/esec/cluster",
+    openapi_extra=documented(ClusterBody),
+    summary="Online clustering (ESEC paper Fig. 7) in the given order",
+)
 async def post_cluster(request: Request, store: StoreDep) -> dict[str, Any]:
     body = validated(ClusterBody, await body_of(request))
     if body.model is None and body.epsilon is None:
@@ -485,7 +534,11 @@ def _echo(ref: str | dict[str, Any]) -> dict[str, Any]:
     return {"memory": memory_id, "action": action}
 
 
-@router.post("/esec/classify", summary="Nearest-class labels of stored chains under a trained model")
+@router.post(
+    "/esec/classify",
+    openapi_extra=documented(ClassifyBody),
+    summary="Nearest-class labels of stored chains under a trained model",
+)
 async def post_classify(request: Request, store: StoreDep) -> list[dict[str, Any]]:
     body = validated(ClassifyBody, await body_of(request))
 
@@ -515,7 +568,11 @@ def known_label(store: Store, doc: dict[str, Any], ref: str | dict[str, Any]) ->
     return (named[0], "action") if len(named) == 1 else (None, None)
 
 
-@router.post("/esec/predict", summary="Column-by-column prediction of one chain, and the prediction time")
+@router.post(
+    "/esec/predict",
+    openapi_extra=documented(PredictBody),
+    summary="Column-by-column prediction of one chain, and the prediction time",
+)
 async def post_predict(request: Request, store: StoreDep) -> dict[str, Any]:
     body = validated(PredictBody, await body_of(request))
 
