@@ -418,6 +418,9 @@ def merged_memory(current: Memory, upload: GeometryUpload, replace: bool) -> Mem
     summary="Add (or replace) geometry tracks and contacts; re-derive",
 )
 async def upload_geometry(memory_id: str, request: Request, store: StoreDep, replace: bool = False) -> dict[str, Any]:
+    """Tracks are appended to the memory's geometry; `?replace=true` replaces it (and the contacts
+    when the body has `contacts`). The memory is re-stored with relations and ESEC re-derived in
+    one atomic write; on any problem nothing changes."""
     require_memory(store, memory_id)
     upload = await read_geometry_upload(request)
     if not replace and not upload.geometry and not upload.contacts:
