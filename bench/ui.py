@@ -33,17 +33,8 @@ from memories.store.sqlite import SQLiteStore  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from service.app import create_app  # noqa: E402
 from service.config import Settings  # noqa: E402
+from tests.browser import launch  # noqa: E402
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 ACTION_TYPES = ("Navigating", "Grasping", "Lifting", "Placing", "Perceiving", "Opening", "Closing", "Pouring")
 FAILURE_TYPES = (
     "Collision",
@@ -151,7 +142,7 @@ def main() -> None:
         few = ",".join(ids[:BASELINE_MEMORIES])
         try:
             with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+                browser = launch(p)
                 time_to_ready(browser, f"{base}/ui/errors?memory={few}", "#matrix tbody tr")  # warm-up
                 figures = {
                     "errors_all_s": median_time(browser, f"{base}/ui/errors", "#matrix tbody tr", repeats),

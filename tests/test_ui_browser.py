@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import re
 import socket
 import threading
@@ -27,22 +28,13 @@ import pytest
 from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.config import Settings
+from tests.browser import CHROMIUM, launch
 from tests.factories import memory_doc
 
 pytestmark = pytest.mark.browser
 sync_api = pytest.importorskip("playwright.sync_api")
 uvicorn = pytest.importorskip("uvicorn")
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 ROOT = Path(__file__).resolve().parents[1]
 CRAM_LOG = ROOT.parent / "shared/data/knowrob_data/logs/robots/cram/pick-and-place/cram_log.owl"
 SAMPLES = ROOT / "memories" / "samples"
@@ -52,6 +44,9 @@ PHONE = {"width": 390, "height": 844}
 READY = "main[data-ready]"
 
 if not CHROMIUM.exists():
+    # `make test` installs Debian's chromium, so in CI a missing browser is a failed install step.
+    if os.environ.get("CI"):
+        pytest.fail(f"{CHROMIUM} not installed, though `make install` should have installed it", pytrace=False)
     pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)", allow_module_level=True)
 
 
@@ -142,7 +137,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
     with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
+        b = launch(p)
         try:
             yield b
         finally:
