@@ -13,7 +13,8 @@ semantics) unless named `linear`:
 * `floor`: pure numpy on in-memory arrays: `searchsorted` per level + the same arithmetic; the
   chain is known in advance. `ratio_vs_floor` = floor rate / ours (1 = at the floor).
 * `batch_*`: `PoseService.poses` on 100k random times vs a vectorised numpy floor.
-* `http`: GET /memories/{id}/pose through uvicorn on a loopback port (one keep-alive client).
+* `http`: GET /memories/{id}/pose through uvicorn on a loopback port (one keep-alive client, a
+  fresh server, so its bucket LRU starts cold).
 
 The last line holds `key=value` figures; `ratio_vs_knowrob_layout` and `ratio_vs_floor` compare
 warm single lookups.
@@ -353,7 +354,7 @@ def mongo_figures(args, doc, arrays, frame: str, times: np.ndarray, progress: Pr
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a 2-minute memory and fewer lookups (< 60 s)")
+    parser.add_argument("--quick", action="store_true", help="a 5-minute memory and fewer lookups (< 60 s)")
     parser.add_argument("--mongo", help="also measure on this MongoDB URL (mongodb://host:port/db)")
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--hz", type=float, default=100.0)
@@ -363,7 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mongo-lookups", type=int, default=2_000)
     args = parser.parse_args(argv)
     if args.quick:
-        args.seconds, args.lookups, args.http_lookups, args.mongo_lookups = 120.0, 5_000, 500, 300
+        args.seconds, args.lookups, args.http_lookups, args.mongo_lookups = 300.0, 5_000, 500, 300
     start = time.perf_counter()
     figures = run(args)
     figures["bench_s"] = time.perf_counter() - start
