@@ -160,7 +160,13 @@ class Store(ABC):
 
     # ------------------------------------------------------- defaults on primitives
     def has_memory(self, memory_id: str) -> bool:
-        return self.header(memory_id) is not None
+        return self.revision(memory_id) is not None
+
+    def revision(self, memory_id: str) -> str | None:
+        """The memory's current revision (None: no such memory); backends answer it without
+        reading the whole header, so per-request cache checks stay cheap."""
+        head = self.header(memory_id)
+        return None if head is None else head.get("revision")
 
     def memory_ids(self) -> list[str]:
         headers, _ = self.list_headers(MemoryFilter(), 0, 10**9)

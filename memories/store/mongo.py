@@ -302,6 +302,10 @@ class MongoStore(Store):
         self._write(lease, lambda lease: None, commit)
         return True
 
+    def revision(self, memory_id: str) -> str | None:
+        doc = self._headers.find_one({"_id": memory_id}, {"head.revision": 1})
+        return None if doc is None else doc["head"].get("revision")
+
     def header(self, memory_id: str) -> dict[str, Any] | None:
         doc = self._headers.find_one({"_id": memory_id}, {"head": 1})
         return None if doc is None else doc["head"]

@@ -32,7 +32,7 @@ from memories.store.base import (
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS memories (
     id TEXT PRIMARY KEY, agent TEXT, environment TEXT, start REAL, "end" REAL,
-    has_failures INTEGER NOT NULL, header TEXT NOT NULL);
+    has_failures INTEGER NOT NULL, revision TEXT, header TEXT NOT NULL);
 CREATE INDEX IF NOT EXISTS memories_start ON memories(start, id);
 CREATE TABLE IF NOT EXISTS items (
     memory TEXT NOT NULL, kind TEXT NOT NULL, seq INTEGER NOT NULL, id TEXT, type TEXT,
@@ -61,7 +61,12 @@ class SQLiteStore(Store):
         self.path = self.directory / filename
         self._local = threading.local()
         self._write_lock = threading.Lock()
-        self._conn().executescript(SCHEMA)
+        conn = self._conn()
+        conn.executescript(SCHEMA)
+        columns = {r[1] for r in conn.execute("PRAGMA table_info(memories)")}
+        if "revision" not in columns:  # a store written before revisions were indexed
+            conn.execute("ALTER TABLE memories ADD COLUMN revision TEXT")
+            conn.execute("UPDATE memories SET revision = json_extract(header, '$.revision')")
 
     # ------------------------------------------------------------------ plumbing
     def _conn(self) -> sqlite3.Connection:
@@ -96,8 +101,8 @@ class SQLiteStore(Store):
     @staticmethod
     def _put_header(conn: sqlite3.Connection, head: dict[str, Any]) -> None:
         conn.execute(
-            'INSERT OR REPLACE INTO memories (id, agent, environment, start, "end", has_failures, header)'
-            " VALUES (?,?,?,?,?,?,?)",
+            'INSERT OR REPLACE INTO memories (id, agent, environment, start, "end", has_failures, revision, header)'
+            " VALUES (?,?,?,?,?,?,?,?)",
             (
                 head["id"],
                 head.get("agent"),
@@ -105,6 +110,7 @@ class SQLiteStore(Store):
                 head["start"],
                 head["end"],
                 int(head["counts"].get("failures", 0) > 0),
+                head.get("revision"),
                 json.dumps(head),
             ),
         )
@@ -165,6 +171,10 @@ class SQLiteStore(Store):
         with self._transaction() as conn:
             return self._delete(conn, memory_id) > 0
 
+    def revision(self, memory_id: str) -> str | None:
+        row = self._conn().execute("SELECT revision FROM memories WHERE id=?", (memory_id,)).fetchone()
+        return None if row is None else row[0]
+
     def header(self, memory_id: str) -> dict[str, Any] | None:
         row = self._conn().execute("SELECT header FROM memories WHERE id=?", (memory_id,)).fetchone()
         return None if row is None else json.loads(row[0])
@@ -221,26 +231,26 @@ class SQLiteStore(Store):
         return [json.loads(r[0]) for r in self._conn().execute(sql, args)]
 
     def read_buckets(self, memory_id: str, refs: Sequence[tuple[str, int, int]]) -> list[series.Bucket]:
-        if not refs:
-            return []
+        """One statement per 200 refs; each UNION ALL branch is a primary-key lookup (an OR chain
+        would make SQLite scan every bucket of the memory)."""
         out: list[series.Bucket] = []
         conn = self._conn()
-        chunk = 300  # keeps the statement under SQLite's variable limit
+        branch = (
+            "SELECT kind, key, segment, idx, n, width, t, v, next FROM buckets"
+            " WHERE memory=? AND kind=? AND segment=? AND idx=?"
+        )
+        chunk = 200  # SQLite allows 500 compound SELECT terms
         for i in range(0, len(refs), chunk):
             part = refs[i : i + chunk]
-            cond = " OR ".join("(kind=? AND segment=? AND idx=?)" for _ in part)
-            args: list[Any] = [memory_id]
-            for ref in part:
-                args.extend(ref)
-            rows = conn.execute(
-                f"SELECT kind, key, segment, idx, n, width, t, v, next FROM buckets WHERE memory=? AND ({cond})",
-                args,
-            )
+            args: list[Any] = []
+            for kind, segment, index in part:
+                args += [memory_id, kind, segment, index]
+            rows = conn.execute(" UNION ALL ".join([branch] * len(part)), args)
             out.extend(
                 series.Bucket.from_record(
-                    {"kind": k, "key": key, "segment": s, "index": ix, "n": n, "width": w, "t": t, "v": v, "next": nx}
+                    {"kind": k, "key": key, "segment": sg, "index": ix, "n": n, "width": w, "t": t, "v": v, "next": nx}
                 )
-                for k, key, s, ix, n, w, t, v, nx in rows
+                for k, key, sg, ix, n, w, t, v, nx in rows
             )
         return out
 

@@ -1,15 +1,13 @@
 """Poses of one memory over REST: the frame tree, a pose at a time, a trajectory.
 
 A `PoseService` holds the frame tree and an LRU of decoded buckets, so it is built once per
-memory and kept on the app (`pose_service`). The cache key is the memory id with the header's
-`stored_at` (and `derived_at`, when a store records it): a re-uploaded memory gets a new key and
-so a fresh service; entries of deleted or replaced memories age out of the bounded LRU.
+memory and kept on the app (`pose_service`). The cache key is the memory id with its store revision
+(changed by every write): a re-uploaded memory gets a new key and so a fresh service; entries of
+deleted or replaced memories age out of the bounded LRU.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -18,8 +16,8 @@ from typing import Annotated, Any, Literal, TypeVar
 from fastapi import APIRouter, FastAPI, Query, Request
 
 from memories.poses import NotConnected, PoseError, PoseService, PoseUnknown, UnknownFrame
-from memories.store.base import Store
-from service.deps import StoreDep, require_memory
+from memories.store.base import MemoryNotFound, Store
+from service.deps import StoreDep
 from service.problems import Problem
 
 router = APIRouter(tags=["poses"])
@@ -55,11 +53,13 @@ class KeyedCache:
         return len(self._items)
 
 
-def memory_key(head: dict[str, Any]) -> tuple[str, str]:
-    """What identifies one stored version of a memory: its id and a digest of its whole header
-    (`stored_at`, counts, series index), so a re-upload or re-derivation gets a new key."""
-    digest = hashlib.sha1(json.dumps(head, sort_keys=True, default=str).encode()).hexdigest()
-    return head["id"], digest
+def memory_key(store: Store, memory_id: str) -> tuple[str, str]:
+    """What identifies one stored version of a memory: its id and its revision, which every
+    write (re-upload, re-derivation) changes; a 404 problem for an unknown memory."""
+    revision = store.revision(memory_id)
+    if revision is None:
+        raise MemoryNotFound(memory_id)
+    return memory_id, revision
 
 
 _CREATE_LOCK = threading.Lock()
@@ -77,9 +77,8 @@ def app_cache(app: FastAPI, name: str, capacity: int) -> KeyedCache:
 
 def pose_service(app: FastAPI, store: Store, memory_id: str) -> PoseService:
     """The memory's PoseService, kept per stored version; 404 problem for an unknown memory."""
-    head = require_memory(store, memory_id)
     cache = app_cache(app, "pose_services", POSE_SERVICES_KEPT)
-    return cache.get(memory_key(head), lambda: PoseService(store, memory_id))
+    return cache.get(memory_key(store, memory_id), lambda: PoseService(store, memory_id))
 
 
 def pose_problem(exc: PoseError, time_pointer: str, relative_to: str | None = None) -> Problem:

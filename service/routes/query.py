@@ -29,7 +29,6 @@ from pydantic import (
 from memories.query import examples as query_examples
 from memories.query import language, sparql
 from memories.validation import loads, pointer
-from service.deps import require_memory
 from service.problems import Problem
 from service.routes.poses import memory_key, pose_service
 
@@ -309,7 +308,7 @@ async def post_sparql(request: Request) -> JSONResponse:
     timeout = request.app.state.settings.sparql_timeout
 
     def answer() -> dict[str, Any]:
-        key = memory_key(require_memory(store, memory_id))
+        key = memory_key(store, memory_id)
         try:
             return sparql.run(sparql_pool(app), store, memory_id, key, text, timeout)
         except sparql.SparqlError as exc:
