@@ -6,6 +6,7 @@ from importlib.metadata import version
 from typing import Any
 
 from fastapi import APIRouter
+from fastapi.responses import RedirectResponse
 
 from memories.schema import json_schema
 from service.deps import StoreDep
@@ -21,3 +22,9 @@ def health(store: StoreDep) -> dict[str, Any]:
 @router.get("/schema/memory-v1.json", summary="JSON Schema of the v1 memory format")
 def schema() -> dict[str, Any]:
     return json_schema()
+
+
+@router.get("/", include_in_schema=False)
+def root() -> RedirectResponse:
+    """People who open the service in a browser land on the dashboards."""
+    return RedirectResponse("/ui/memories")
