@@ -7,7 +7,13 @@ cycle = hand touches object, object leaves the table, [two fluid-flow events], o
 the table, hand lets go. Sizes 10k, 100k, 1M events (quick: 5k, 20k, 100k). The baseline,
 run in the same process at the smallest size, is a naive matcher: expansion scanning every
 open situation for each event and Algorithm 1 scanning every event for each carrying motion
-(quadratic). Its pick-and-place count must equal ours. The last line is `key=value` figures.
+(quadratic). Its pick-and-place count must equal ours. The last line is `key=value` figures:
+events/s and the time-scaling exponent (log time ratio / log size ratio, smallest to largest
+size) from wall-clock time, and the same from this process's CPU time (`cpu_`), which a
+busy machine does not inflate. `linear_reference_cpu_exponent` is the CPU exponent, over the
+same sizes, of a workload that is linear by construction (index event dicts by id, sort them
+by time, build one dict per event, group by object): what memory-hierarchy effects and the
+sort's log factor alone cost on this machine, the floor for a dict-based parser (best of 3).
 """
 
 from __future__ import annotations
@@ -110,10 +116,32 @@ def naive_pick_and_place(memory: Memory) -> int:
     return count
 
 
-def measure(memory: Memory) -> tuple[float, dict]:
-    t = time.perf_counter()
+def measure(memory: Memory) -> tuple[float, float, dict]:
+    """Wall-clock seconds, CPU seconds of this process, and the derived items."""
+    t, c = time.perf_counter(), time.process_time()
     out = derive(memory)
-    return time.perf_counter() - t, out
+    return time.perf_counter() - t, time.process_time() - c, out
+
+
+def linear_reference(memory: Memory) -> float:
+    """CPU seconds of a linear-by-construction pass over the memory's events (see module doc)."""
+    events = memory.items("events")
+    t = time.process_time()
+    by_id = {e["id"]: e for e in events}
+    out = []
+    for e in sorted(events, key=lambda e: e["time"]):
+        x = by_id[e["id"]]
+        out.append({"id": "r" + x["id"], "start": x["time"], "objects": sorted(x["objects"])})
+    groups: dict[str, list[dict]] = {}
+    for r in out:
+        groups.setdefault(r["objects"][0], []).append(r)
+    return time.process_time() - t
+
+
+def exponent(rows: list[tuple[int, float]]) -> float:
+    """Time-scaling exponent between the smallest and the largest size (1.0 = linear)."""
+    (n0, s0), (n1, s1) = rows[0], rows[-1]
+    return math.log(s1 / s0) / math.log(n1 / n0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,21 +151,26 @@ def main(argv: list[str] | None = None) -> int:
     sizes = QUICK_SIZES if args.quick else FULL_SIZES
     figures: dict[str, str] = {}
     rates: list[tuple[int, float]] = []
+    cpu_rates: list[tuple[int, float]] = []
+    reference: list[tuple[int, float]] = []
     small_out = None
     derive(synthetic(200, seed=1))  # warm-up: loads the ontology's class map once
     for n in tqdm(sizes, desc="sizes", unit="size"):
         mem = synthetic(n)
         n_ev = len(mem.items("events"))
-        secs, out = measure(mem)
+        secs, cpu, out = measure(mem)
         rate = n_ev / secs
         rates.append((n_ev, secs))
+        cpu_rates.append((n_ev, cpu))
+        reference.append((n_ev, min(linear_reference(mem) for _ in range(3))))
         pnp = sum(a["type"] == "PickAndPlace" for a in out["activities"])
         tqdm.write(
-            f"{n_ev:>9} events  {secs:8.2f} s  {rate:>10,.0f} events/s  "
+            f"{n_ev:>9} events  {secs:8.2f} s (cpu {cpu:8.2f} s)  {rate:>10,.0f} events/s  "
             f"situations={len(out['situations'])} motions={len(out['derived_motions'])} "
             f"activities={len(out['activities'])} pick_and_place={pnp}"
         )
         figures[f"events_per_s_{n}"] = f"{rate:.0f}"
+        figures[f"cpu_events_per_s_{n}"] = f"{n_ev / cpu:.0f}"
         if small_out is None:
             small_out = (mem, pnp, rate)
     mem, pnp, rate = small_out
@@ -149,11 +182,11 @@ def main(argv: list[str] | None = None) -> int:
     if naive != pnp:
         print(f"MISMATCH: naive found {naive} pick-and-place, derive found {pnp}", file=sys.stderr)
         return 1
-    (n0, s0), (n1, s1) = rates[0], rates[-1]
-    exponent = math.log(s1 / s0) / math.log(n1 / n0)
     figures[f"naive_events_per_s_{sizes[0]}"] = f"{naive_rate:.0f}"
     figures[f"speedup_vs_naive_{sizes[0]}"] = f"{rate / naive_rate:.1f}"
-    figures["time_scaling_exponent"] = f"{exponent:.2f}"
+    figures["time_scaling_exponent"] = f"{exponent(rates):.2f}"
+    figures["cpu_time_scaling_exponent"] = f"{exponent(cpu_rates):.2f}"
+    figures["linear_reference_cpu_exponent"] = f"{exponent(reference):.2f}"
     figures["pick_and_place_agree"] = "1"
     print(" ".join(f"{k}={v}" for k, v in figures.items()))
     return 0

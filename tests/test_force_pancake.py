@@ -105,6 +105,8 @@ def test_pouring_found(results):
         (pour,) = [a for a in r["acts"] if a["type"] == "Pouring"]
         assert "PancakeMaker" in pour["target"]  # the batter lands on the pancake maker
         assert not [a for a in r["acts"] if a["type"] == "Spilling"]
+        # the batter landing back on the pancake maker after the flip is the pouring's target
+        assert not [a for a in r["acts"] if a["type"] == "Collision"], ep
 
 
 def test_cup_pick_and_place_found(results):

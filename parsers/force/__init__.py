@@ -5,6 +5,9 @@
 
 from __future__ import annotations
 
+import gc
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from memories.model import Memory
@@ -24,12 +27,44 @@ def _situations_and_candidates(events, stream, kinds):
     return sits, index, motions.candidates(stream, sits, index, kinds)
 
 
+@contextmanager
+def _no_cyclic_gc() -> Iterator[None]:
+    """Pause the cyclic garbage collector for one derivation.
+
+    Parsing allocates millions of small, acyclic dicts that stay alive until it returns;
+    each full collection re-traverses all of them (and the memory's events) without freeing
+    anything, which cost about half the time of a 1M-event parse. Reference counting still
+    frees everything as usual; the collector is restored (if it was on) on the way out.
+
+    On the way out everything tracked is moved to the oldest generation (`freeze` then
+    `unfreeze`: two list splices). Otherwise the first young collection after `enable`
+    walks every object the parse allocated — they survive (they are the result), so that
+    walk only promotes them, at 10 % of a 1M-event parse. Nothing is left frozen: cycles
+    made meanwhile are still found, by the next full collection.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
+
+
 def derive(memory: Memory) -> dict[str, list[dict[str, Any]]]:
     """Situations, derived motions and activities of one memory.
 
     Flow events that name no source get the container carried at their time, which needs
     the carrying motions; when any source is filled in, the situations are expanded again.
     """
+    with _no_cyclic_gc():
+        return _derive(memory)
+
+
+def _derive(memory: Memory) -> dict[str, list[dict[str, Any]]]:
+    """`derive` without the collector pause."""
     kinds = Kinds(memory.items("objects"))
     events = [e for e in memory.items("events") if e.get("type") in FORCE_EVENT_TYPES]
     events = resolve_fluids(events, kinds)

@@ -2,15 +2,15 @@
 
 Everything here is a small interpreter for the table: candidate generation (bisect ranges
 on per-object event lists, derived from the constraints, so matching stays near-linear),
-Allen-relation checks, backtracking over parts, and the registries of named checks and
-extras the table refers to.
+Allen-relation checks, backtracking over parts, the registries of named checks, extras and
+object sets the table refers to, and the index of expected contacts (`Expectations`) that
+the collision rule consults.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from bisect import bisect_right
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -18,8 +18,9 @@ from typing import Any
 from ontology.loader import is_a
 from parsers import allen
 from parsers.force.events import Event, EventIndex
+from parsers.force.intervals import IntervalIndex
 from parsers.force.kinds import Kinds
-from parsers.force.rules import RULES, Part, Rule
+from parsers.force.rules import MOTION_EXPECTS, RULES, Part, Rule
 
 Item = dict[str, Any]
 Binding = dict[str, Item]
@@ -52,25 +53,62 @@ class Context:
             for ev in m["evidence"]:
                 self.citing[ev].append(m)
         self.activities: list[Item] = []
+        #: (rule, binding, activity) of every derived activity, for what each one expects.
+        self.bound: list[tuple[Rule, Binding, Item]] = []
+        self._by_type: dict[tuple[str, tuple[str, ...]], list[Item]] = {}
+        self._by_object: dict[str, dict[str, list[Item]]] = {}
+        self._contacts_of: dict[str, list[Item]] | None = None
+        self._activity_spans: IntervalIndex[None] | None = None
+        self._expected: Expectations | None = None
+        self._motion_ids = {m["id"] for m in motions}
 
     def items_of(self, kind: str, types: tuple[str, ...]) -> list[Item]:
-        """Anchor candidates of a kind whose type is one of `types` or below, by start."""
-        pool = {"motion": self.motions, "situation": self.situations, "event": self.events}[kind]
-        out = [it for it in pool if any(is_a(it["type"], t) for t in types)]
-        return sorted(out, key=start_of)
+        """Items of a kind whose type is one of `types` or below, by start (cached: every
+        rule over the same classes shares one filtered, sorted list)."""
+        key = (kind, types)
+        hit = self._by_type.get(key)
+        if hit is None:
+            pool = {"motion": self.motions, "situation": self.situations, "event": self.events}[kind]
+            hit = sorted((it for it in pool if any(is_a(it["type"], t) for t in types)), key=start_of)
+            self._by_type[key] = hit
+        return hit
 
-    # expected-ness, for collisions: filled once the non-collision rules have run
-    def expected_events(self) -> set[str]:
-        exp: set[str] = set()
-        for a in self.activities:
-            exp.update(a["evidence"])
-        for m in self.motions:
-            exp.update(m["evidence"])
-            sit = self.by_id.get(m["situation"] or "")
-            if sit:
-                exp.update((sit["starter"], sit["stopper"] or ""))
-            exp.update(m.get(k) or "" for k in ("starter", "stopper"))
-        return exp
+    def involving(self, kind: str, obj: str) -> list[Item]:
+        """Motions or situations listing `obj` among their objects (indexed once per kind)."""
+        index = self._by_object.get(kind)
+        if index is None:
+            index = defaultdict(list)
+            for it in self.motions if kind == "motion" else self.situations:
+                for o in it.get("objects", ()):
+                    index[o].append(it)
+            self._by_object[kind] = index
+        return index.get(obj, [])
+
+    def contacts_of(self, obj: str) -> list[Item]:
+        """Contact situations involving `obj` (indexed on first use)."""
+        if self._contacts_of is None:
+            index: dict[str, list[Item]] = defaultdict(list)
+            for s in self.situations:
+                if s["type"] == "ContactSituation":
+                    for o in s["objects"]:
+                        index[o].append(s)
+            self._contacts_of = index
+        return self._contacts_of.get(obj, [])
+
+    def activity_spans(self) -> IntervalIndex[None]:
+        """Intervals of the non-collision activities derived so far (built once, on first use:
+        the collision rule runs last, so that is after every other rule)."""
+        if self._activity_spans is None:
+            self._activity_spans = IntervalIndex(
+                (a["start"], a["end"], None) for a in self.activities if a["type"] != "Collision"
+            )
+        return self._activity_spans
+
+    def expected(self) -> Expectations:
+        """What the activities and motions derived so far expect (built once, on first use)."""
+        if self._expected is None:
+            self._expected = Expectations.of(self)
+        return self._expected
 
 
 def start_of(it: Item) -> float:
@@ -161,8 +199,10 @@ def part_candidates(part: Part, b: Binding, ctx: Context) -> Iterable[Item]:
         return (e for e in merged if _partner_ok(e, obj, part.partner_class, ctx.kinds))
     if part.cites_anchor:
         pool = ctx.citing.get(b["s"]["id"], [])
+    elif obj is not None:
+        pool = ctx.involving(part.kind, obj)
     else:
-        pool = ctx.motions if part.kind == "motion" else ctx.situations
+        pool = ctx.items_of(part.kind, part.types)
     out = [
         it
         for it in pool
@@ -246,17 +286,9 @@ def activity_item(rule: Rule, b: Binding, ctx: Context, n: int) -> Item:
         "evidence": evidence,
         "object_acted_on": main,
         "subevents": [it["id"] for it in kinds_of.values() if "time" in it],
-        "submotions": [it["id"] for it in kinds_of.values() if it["id"] in _motion_ids(ctx)],
+        "submotions": [it["id"] for it in kinds_of.values() if it["id"] in ctx._motion_ids],
         **extra,
     }
-
-
-def _motion_ids(ctx: Context) -> set[str]:
-    cached = getattr(ctx, "_motion_id_set", None)
-    if cached is None:
-        cached = {m["id"] for m in ctx.motions}
-        ctx._motion_id_set = cached  # type: ignore[attr-defined]
-    return cached
 
 
 def parse(ctx: Context, rules: tuple[Rule, ...] = RULES) -> list[Item]:
@@ -265,8 +297,135 @@ def parse(ctx: Context, rules: tuple[Rule, ...] = RULES) -> list[Item]:
         for anchor in ctx.items_of(rule.anchor_kind, rule.anchor_types):
             b = match(rule, anchor, ctx)
             if b is not None:
-                ctx.activities.append(activity_item(rule, b, ctx, len(ctx.activities) + 1))
+                act = activity_item(rule, b, ctx, len(ctx.activities) + 1)
+                ctx.activities.append(act)
+                ctx.bound.append((rule, b, act))
     return ctx.activities
+
+
+# ---------------------------------------------------------------- expected contacts
+class Expectations:
+    """Contacts accounted for by the derived activities and motions, indexed for lookup.
+
+    Each declared `Expects` of a derived item becomes windows keyed by (object token, object
+    token), a token being an object id, `@Class` or `*`; a contact (x, y) at time t is
+    expected when some key made of x's and y's tokens has a window containing t (an interval
+    stabbing query), or when an activity or motion cites the contact event as evidence.
+    """
+
+    def __init__(self, cited: set[str], windows: dict[tuple[str, str], list[tuple[float, float | None]]]):
+        self.cited = cited
+        self.windows = {k: IntervalIndex((lo, hi, None) for lo, hi in v) for k, v in windows.items()}
+        self.classes = sorted({t[1:] for k in windows for t in k if t.startswith("@")})
+
+    @classmethod
+    def of(cls, ctx: Context) -> Expectations:
+        """From every non-collision activity (its rule's `expects`) and every motion (the
+        `MOTION_EXPECTS` of its class and superclasses)."""
+        cited: set[str] = set()
+        windows: dict[tuple[str, str], list[tuple[float, float | None]]] = defaultdict(list)
+        declared = [(rule.expects, b, act) for rule, b, act in ctx.bound if act["type"] != "Collision"]
+        for m in ctx.motions:
+            exp = tuple(e for c, es in MOTION_EXPECTS.items() if is_a(m["type"], c) for e in es)
+            declared.append((exp, {"s": m}, m))
+        for expects, b, item in declared:
+            cited.update(item["evidence"])
+            for e in expects:
+                lo, hi = item["start"], (None if e.window == "from-start" else item["end"])
+                for x in object_tokens(e.a, b, ctx):
+                    for y in object_tokens(e.b, b, ctx):
+                        windows[x, y].append((lo, hi))
+        return cls(cited, windows)
+
+    def tokens(self, obj: str, kinds: Kinds) -> list[str]:
+        """The tokens an object matches: itself, `*`, and `@C` for the classes in use."""
+        return [obj, "*", *(f"@{c}" for c in self.classes if kinds.is_(obj, c))]
+
+    def covers(self, ev: Event, kinds: Kinds) -> bool:
+        """Whether the contact event is cited or falls in a window of its pair."""
+        if ev["id"] in self.cited:
+            return True
+        objs = (ev.get("objects") or ())[:2]
+        if len(objs) != 2:
+            return False
+        t = ev["time"]
+        tx, ty = self.tokens(objs[0], kinds), self.tokens(objs[1], kinds)
+        for a, b in ((tx, ty), (ty, tx)):
+            for x in a:
+                for y in b:
+                    ix = self.windows.get((x, y))
+                    if ix is not None and ix.stabbed(t):
+                        return True
+        return False
+
+
+def object_tokens(ref: str, b: Binding, ctx: Context) -> set[str]:
+    """An `Expects` object reference -> the tokens it stands for (see `rules.Expects`)."""
+    if ref == "*" or ref.startswith("@"):
+        return {ref}
+    named = OBJECT_SETS.get(ref)
+    if named is not None:
+        return named(b, ctx)
+    var, _, key = ref.partition(".")
+    value = (b.get(var) or {}).get(key)
+    return {value} if isinstance(value, str) and value else set()
+
+
+def _cut_events(b: Binding, ctx: Context) -> list[Event]:
+    return [ctx.by_id[e] for e in b["s"].get("cut_events", ()) if e in ctx.by_id]
+
+
+def _touching_at(obj: str, t: float, ctx: Context) -> set[str]:
+    """Partners of `obj`'s contact situations holding at instant `t`."""
+    return {
+        o
+        for sit in ctx.contacts_of(obj)
+        if sit["start"] <= t and (sit["end"] is None or t <= sit["end"])
+        for o in sit["objects"]
+        if o != obj
+    }
+
+
+def _cut_at(ev: Event, tool: str | None, ctx: Context) -> set[str]:
+    """What one cut event cut: the objects it names (destroyed object, created piece) and
+    what the tool touches at that instant, other than body parts and supporting surfaces (a
+    creation event names the slice, not the loaf it came from)."""
+    named = {o for o in ev.get("objects") or () if o != tool}
+    touched = _touching_at(tool, ev["time"], ctx) if tool else set()
+    kinds = ctx.kinds
+    return named | {
+        o for o in touched if not (kinds.is_(o, "BodyPart") or kinds.is_(o, "SupportingSurface"))
+    }
+
+
+def cut_objects(b: Binding, ctx: Context) -> set[str]:
+    """What a cutting motion cut (`_cut_at` over its cut events)."""
+    tool = b["s"].get("carried")
+    return {o for ev in _cut_events(b, ctx) for o in _cut_at(ev, tool, ctx)}
+
+
+def cut_supports(b: Binding, ctx: Context) -> set[str]:
+    """What the cut objects rest on at the cut: their contact partners at the cut instant,
+    other than the tool and body parts (the hand holding the loaf)."""
+    tool = b["s"].get("carried")
+    out: set[str] = set()
+    for ev in _cut_events(b, ctx):
+        for obj in _cut_at(ev, tool, ctx):
+            out.update(
+                o
+                for o in _touching_at(obj, ev["time"], ctx)
+                if o != tool and not ctx.kinds.is_(o, "BodyPart")
+            )
+    return out
+
+
+def subgoal_fluids(b: Binding, ctx: Context) -> set[str]:
+    """The fluids of a pouring motion's flow situations (they were in the carried container)."""
+    return {
+        f
+        for sid in b["s"].get("subgoals", ())
+        if (f := ctx.by_id.get(sid, {}).get("fluid"))
+    }
 
 
 # ---------------------------------------------------------------- named checks and extras
@@ -312,35 +471,13 @@ def _reaches(b: Binding, ctx: Context) -> bool:
 
 
 def _during_activity(b: Binding, ctx: Context) -> bool:
-    spans = getattr(ctx, "_activity_spans", None)
-    if spans is None:
-        spans = sorted(
-            (a["start"], INF if a["end"] is None else a["end"])
-            for a in ctx.activities
-            if a["type"] != "Collision"
-        )
-        ctx._activity_spans = spans  # type: ignore[attr-defined]
-        ctx._activity_starts = [s for s, _ in spans]  # type: ignore[attr-defined]
-        ctx._activity_reach = _running_max(spans)  # type: ignore[attr-defined]
-    t = b["s"]["time"]
-    i = bisect_right(ctx._activity_starts, t)  # type: ignore[attr-defined]
-    return i > 0 and ctx._activity_reach[i - 1] >= t  # type: ignore[attr-defined]
-
-
-def _running_max(spans: list[tuple[float, float]]) -> list[float]:
-    out, best = [], -INF
-    for _, e in spans:
-        best = max(best, e)
-        out.append(best)
-    return out
+    """The contact happens while some (non-collision) activity is going on."""
+    return ctx.activity_spans().stabbed(b["s"]["time"])
 
 
 def _unexpected(b: Binding, ctx: Context) -> bool:
-    exp = getattr(ctx, "_expected", None)
-    if exp is None:
-        exp = ctx.expected_events()
-        ctx._expected = exp  # type: ignore[attr-defined]
-    return b["s"]["id"] not in exp
+    """No derived activity or motion accounts for the contact (`Expectations`)."""
+    return not ctx.expected().covers(b["s"], ctx.kinds)
 
 
 CHECKS: dict[str, Callable[[Binding, Context], bool]] = {
@@ -352,4 +489,11 @@ CHECKS: dict[str, Callable[[Binding, Context], bool]] = {
 
 EXTRAS: dict[str, Callable[[Binding, Context], dict[str, Any] | None]] = {
     "pour_target": pour_target,
+}
+
+#: named object sets `Expects` may refer to (evaluated on the binding of the expecting item).
+OBJECT_SETS: dict[str, Callable[[Binding, Context], set[str]]] = {
+    "cut_objects": cut_objects,
+    "cut_supports": cut_supports,
+    "subgoal_fluids": subgoal_fluids,
 }

@@ -55,7 +55,10 @@ class Expander:
     def __init__(self) -> None:
         self.situations: list[Situation] = []
         self.open_contact: dict[frozenset[str], list[Situation]] = defaultdict(list)
-        self.open_contact_by_obj: dict[str, list[Situation]] = defaultdict(list)
+        #: object -> its open contact situations by seq (dicts keep insertion order, so the
+        #: first value is the oldest; closing deletes in O(1) instead of rescanning a list
+        #: that, for a table everything rests on, holds a situation per resting object).
+        self.open_contact_by_obj: dict[str, dict[int, Situation]] = defaultdict(dict)
         self.open_flow: dict[str | None, Situation] = {}
         self.open_flow_by_source: dict[str, list[Situation]] = defaultdict(list)
         self.unassigned: list[Event] = []
@@ -72,6 +75,8 @@ class Expander:
                 sit.events.append(ev)
                 sit.closed = True
                 del bucket[i]
+                for obj in sit.key:
+                    self.open_contact_by_obj[obj].pop(sit.seq, None)
                 return True
         return False
 
@@ -107,10 +112,10 @@ class Expander:
         """Creation/destruction events join the oldest open contact situation sharing an object."""
         best: Situation | None = None
         for obj in involved(ev):
-            for sit in self.open_contact_by_obj.get(obj, ()):
-                if not sit.closed and (best is None or sit.seq < best.seq):
-                    best = sit
-                    break
+            open_on_obj = self.open_contact_by_obj.get(obj)
+            oldest = next(iter(open_on_obj.values()), None) if open_on_obj else None
+            if oldest is not None and (best is None or oldest.seq < best.seq):
+                best = oldest
         if best is None:
             return False
         best.events.append(ev)
@@ -129,10 +134,7 @@ class Expander:
         sit = self._start("ContactSituation", ev, key)
         self.open_contact[key].append(sit)
         for obj in key:
-            by_obj = self.open_contact_by_obj[obj]
-            if len(by_obj) > 8:
-                by_obj[:] = [s for s in by_obj if not s.closed]
-            by_obj.append(sit)
+            self.open_contact_by_obj[obj][sit.seq] = sit
         return True
 
     def _start_flow(self, ev: Event) -> bool:

@@ -18,22 +18,18 @@ first; siblings are disjoint, so at most one holds at each level).
 
 from __future__ import annotations
 
-from bisect import bisect_left
+from bisect import bisect_left, bisect_right
 from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
-from parsers.allen import occurs_during
 from parsers.force.events import EventIndex
+from parsers.force.intervals import IntervalIndex
 from parsers.force.kinds import Kinds
 
 Item = dict[str, Any]
 
 INF = float("inf")
-
-
-def _iv(item: Item) -> tuple[float, float | None]:
-    return item["start"], item["end"]
 
 
 def _body_contacts(sits: list[Item], kinds: Kinds) -> list[tuple[Item, str, str]]:
@@ -69,14 +65,15 @@ def from_stream(memory_motions: list[Item], sits: list[Item], kinds: Kinds) -> l
     for m in memory_motions:
         if m.get("part_moved"):
             by_part[m["part_moved"]].append(m)
+    # one interval index per moved part: a stabbing query per situation, not a stream scan
+    index = {moved: IntervalIndex((m["start"], m["end"], m) for m in ms) for moved, ms in by_part.items()}
     out = []
     for sit, part, obj in _body_contacts(sits, kinds):
         hits = [
             m
-            for moved, ms in by_part.items()
+            for moved, ix in index.items()
             if kinds.part_of(part, moved)
-            for m in ms
-            if occurs_during(_iv(m), (sit["start"], INF if sit["end"] is None else sit["end"]))
+            for m in ix.overlapping(sit["start"], sit["end"])
         ]
         if hits:
             moved = hits[0]["part_moved"]
@@ -158,15 +155,18 @@ def from_support_gaps(
     by_obj: dict[str, list[Item]] = defaultdict(list)
     for c in covered:
         by_obj[c["object"]].append(c)
+    motions_on = {o: IntervalIndex((c["start"], c["end"], c) for c in cs) for o, cs in by_obj.items()}
+    stream_index = IntervalIndex((m["start"], m["end"], m) for m in stream)
     nearest = _Nearest(index, kinds)
     out = []
     for obj, lost, gained in support_gaps(sits, kinds):
         t0, t1 = lost["end"], gained["start"]
-        if any(occurs_during(_iv(c), (t0, t1)) for c in by_obj.get(obj, ())):
+        on_obj = motions_on.get(obj)
+        if on_obj is not None and on_obj.overlapping(t0, t1):
             continue
         ev = [lost["stopper"], gained["starter"]]
         if stream:
-            during = [m for m in stream if occurs_during(_iv(m), (t0, t1))]
+            during = stream_index.overlapping(t0, t1)
             if not during:
                 continue
             ev += [m["id"] for m in during]
@@ -201,11 +201,54 @@ class Context:
 
     def __init__(self, sits: list[Item], index: EventIndex, kinds: Kinds, objects: dict[str, Item]):
         self.kinds, self.index, self.objects = kinds, index, objects
-        self.flows_by_source: dict[str, list[Item]] = defaultdict(list)
+        by_source: dict[str, list[Item]] = defaultdict(list)
         for s in sits:
             if s["type"] == "FluidFlowSituation" and s.get("source"):
-                self.flows_by_source[s["source"]].append(s)
+                by_source[s["source"]].append(s)
+        #: flow starts per source container, as points: "starts during the motion" is a query
+        self.flow_starts = {
+            src: IntervalIndex((f["start"], f["start"], f) for f in fs) for src, fs in by_source.items()
+        }
         self.support = support_intervals(sits, kinds)
+        self.support_cover = {obj: merged_cover(ss) for obj, ss in self.support.items()}
+        self._carrying: dict[int, bool] = {}
+
+    def carrying(self, c: Item) -> bool:
+        """`is_carrying`, once per candidate (every class condition asks it)."""
+        key = id(c)
+        hit = self._carrying.get(key)
+        if hit is None:
+            hit = self._carrying[key] = is_carrying(c, self)
+        return hit
+
+
+def merged_cover(sits: list[Item]) -> tuple[list[float], list[float]]:
+    """Maximal intervals during which an object is supported (starts, ends; +inf if open).
+
+    Touching intervals merge: losing one support at the instant another is gained leaves the
+    object supported throughout.
+    """
+    starts: list[float] = []
+    ends: list[float] = []
+    for s in sits:  # sorted by start
+        e = INF if s["end"] is None else s["end"]
+        if ends and s["start"] <= ends[-1]:
+            ends[-1] = max(ends[-1], e)
+        else:
+            starts.append(s["start"])
+            ends.append(e)
+    return starts, ends
+
+
+def supported_throughout(c: Item, ctx: Context) -> bool:
+    """Whether the object rests on supporting surfaces for the whole candidate motion."""
+    cover = ctx.support_cover.get(c["object"])
+    if not cover:
+        return False
+    starts, ends = cover
+    i = bisect_right(starts, c["start"]) - 1
+    end = INF if c["end"] is None else c["end"]
+    return i >= 0 and ends[i] >= end
 
 
 def _loses_support_during(c: Item, ctx: Context) -> bool:
@@ -217,13 +260,22 @@ def _loses_support_during(c: Item, ctx: Context) -> bool:
 
 
 def is_carrying(c: Item, ctx: Context) -> bool:
-    """A held contact with a movable object; a supporting surface only if it is lifted."""
+    """A held contact with an object that moves with the hand.
+
+    A supporting surface counts only if it is lifted; any other object only if it is not
+    resting on supporting surfaces for the whole contact (a hand that touches a cup standing
+    on the table and lets go has not carried it: that touch is an `ArmMotion`, and a contact
+    no activity expects). An object whose support the memory does not record gets the benefit
+    of the doubt: the paper's held contact is enough.
+    """
     obj = c["object"]
     if ctx.kinds.is_(obj, "BodyPart"):
         return False
     if c["rule"] == "support-gap":
         return True
-    return not ctx.kinds.is_(obj, "SupportingSurface") or _loses_support_during(c, ctx)
+    if ctx.kinds.is_(obj, "SupportingSurface"):
+        return _loses_support_during(c, ctx)
+    return not supported_throughout(c, ctx)
 
 
 def pouring_subgoals(c: Item, ctx: Context) -> list[Item]:
@@ -232,11 +284,13 @@ def pouring_subgoals(c: Item, ctx: Context) -> list[Item]:
     if not ctx.kinds.is_(obj, "Container"):
         return []
     declared = ctx.objects.get(obj, {}).get("contains")
-    end = INF if c["end"] is None else c["end"]
+    flows = ctx.flow_starts.get(obj)
+    if flows is None:
+        return []
     return [
         f
-        for f in ctx.flows_by_source.get(obj, ())
-        if c["start"] <= f["start"] <= end and (not declared or f.get("fluid") in declared)
+        for f in flows.overlapping(c["start"], c["end"])
+        if not declared or f.get("fluid") in declared
     ]
 
 
@@ -257,15 +311,15 @@ def cutting_events(c: Item, ctx: Context) -> list[str]:
 MOTION_CLASSES: list[tuple[str, Callable[[Item, Context], dict[str, Any] | None]]] = [
     (
         "CuttingMotion",
-        lambda c, x: {"cut_events": ev} if is_carrying(c, x) and (ev := cutting_events(c, x)) else None,
+        lambda c, x: {"cut_events": ev} if x.carrying(c) and (ev := cutting_events(c, x)) else None,
     ),
     (
         "PouringMotion",
         lambda c, x: {"subgoals": [f["id"] for f in fs]}
-        if is_carrying(c, x) and (fs := pouring_subgoals(c, x))
+        if x.carrying(c) and (fs := pouring_subgoals(c, x))
         else None,
     ),
-    ("CarryingMotion", lambda c, x: {} if is_carrying(c, x) else None),
+    ("CarryingMotion", lambda c, x: {} if x.carrying(c) else None),
     ("ArmMotion", lambda c, x: {}),
 ]
 

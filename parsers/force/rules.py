@@ -10,6 +10,11 @@ every anchor yields at most one activity per rule. Named checks and extras (`che
 References inside constraints: a variable name (its interval; events are points), or
 `var.start` / `var.end` (points; an open end is +infinity). The anchor is always `s`.
 
+What a rule *expects* is declared with it (`Expects`): the contacts the activity accounts
+for, besides the contact events in its evidence. Motion classes declare theirs in
+`MOTION_EXPECTS` (inherited down the TBox: a CuttingMotion expects what a CarryingMotion
+does, and more). A Collision is a contact during an activity that nothing derived expects.
+
 Adding a rule = appending one `Rule` to `RULES`.
 """
 
@@ -38,6 +43,23 @@ class Part:
 
 
 @dataclass(frozen=True)
+class Expects:
+    """Contacts between `a` and `b` that an activity or motion accounts for, within `window`.
+
+    `a` / `b` are object references: `var.key` (a key of a bound item, e.g. `s.carried`,
+    `_pour_target.target`; the anchor is `s`), a named object set of
+    `activities.OBJECT_SETS` (e.g. `cut_objects`), `@Class` (any object of that ontology
+    class) or `*` (any object). Order is irrelevant: contacts are unordered pairs.
+    `window` is `span` (the activity's or motion's interval, closed) or `from-start` (its
+    start onwards: a poured fluid stays on its target after the flow ends).
+    """
+
+    a: str
+    b: str
+    window: str = "span"
+
+
+@dataclass(frozen=True)
 class Rule:
     name: str
     produces: str
@@ -52,10 +74,29 @@ class Rule:
     extras: tuple[str, ...] = ()
     #: the activity's interval: hull of these references.
     span: tuple[str, ...] = ("s",)
+    #: contacts the activity accounts for besides the contact events in its evidence.
+    expects: tuple[Expects, ...] = ()
     doc: str = field(default="", compare=False)
 
 
 SUPPORT = "SupportingSurface"
+
+#: the carried object held by its carrier, and set down on / lifted off supporting surfaces.
+HELD = (Expects("s.carried", "s.contact_part"), Expects("s.carried", f"@{SUPPORT}"))
+
+#: motion class -> contacts a motion of that class (or of a subclass) accounts for.
+MOTION_EXPECTS: dict[str, tuple[Expects, ...]] = {
+    # a bare ArmMotion asserts no event: its contact, if during an activity, is a collision
+    "ArmMotion": (),
+    "CarryingMotion": HELD,
+    # the cut itself, and the tool going through onto whatever the cut object rests on
+    "CuttingMotion": (Expects("s.carried", "cut_objects"), Expects("s.carried", "cut_supports")),
+    # the fluid inside the container it flows out of
+    "PouringMotion": (Expects("s.carried", "subgoal_fluids"),),
+}
+
+#: a flowing fluid touches whatever it lands on: that landing is what the flow activity is.
+LANDING = (Expects("s.fluid", "*", window="from-start"), Expects("s.fluid", "s.source"))
 
 RULES: tuple[Rule, ...] = (
     Rule(
@@ -83,6 +124,7 @@ RULES: tuple[Rule, ...] = (
             ),
         ),
         span=("s", "ev1", "ev2"),
+        expects=HELD,
         doc="Algorithm 1 of Bessler et al.: carrying motion; loss of support before its "
         "stopper, gain of support after its starter, loss before gain.",
     ),
@@ -91,6 +133,7 @@ RULES: tuple[Rule, ...] = (
         produces="Grasping",
         anchor_kind="motion",
         anchor_types=("CarryingMotion",),
+        expects=(Expects("s.carried", "s.contact_part"),),
         doc="A carrying motion holds the object: the grasp spans it.",
     ),
     Rule(
@@ -108,6 +151,7 @@ RULES: tuple[Rule, ...] = (
             ),
         ),
         span=("s.start", "ev1"),
+        expects=HELD,
         doc="The carried object loses support during the motion: from its start to lift-off.",
     ),
     Rule(
@@ -126,6 +170,7 @@ RULES: tuple[Rule, ...] = (
             ),
         ),
         span=("ev2", "s.end"),
+        expects=HELD,
         doc="The carried object gains support during the motion: from set-down to its end.",
     ),
     Rule(
@@ -137,6 +182,10 @@ RULES: tuple[Rule, ...] = (
         extras=("pour_target",),
         checks=("fluid_reaches_target",),
         span=("s",),
+        expects=(
+            Expects("s.fluid", "_pour_target.target", window="from-start"),
+            Expects("s.fluid", "s.source"),
+        ),
         doc="A fluid-flow situation that is the subgoal of a pouring motion and whose fluid "
         "reaches the pouring target.",
     ),
@@ -149,6 +198,7 @@ RULES: tuple[Rule, ...] = (
         extras=("pour_target",),
         checks=("fluid_misses_target",),
         span=("s",),
+        expects=LANDING,
         doc="Pouring was intended but the fluid reached something other than the target.",
     ),
     Rule(
@@ -167,6 +217,7 @@ RULES: tuple[Rule, ...] = (
             ),
         ),
         span=("s",),
+        expects=LANDING,
         doc="Fluid flow that no pouring motion intends.",
     ),
     Rule(
@@ -177,6 +228,6 @@ RULES: tuple[Rule, ...] = (
         anchor_checks=("during_activity", "unexpected"),
         span=("s", "s.situation"),
         doc="A contact during an activity that no derived activity or motion expects "
-        "(runs last: it looks at everything derived before it).",
+        "(runs last: it looks at everything derived before it). It expects nothing itself.",
     ),
 )
