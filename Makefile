@@ -31,7 +31,7 @@ run: install
 	ROBOMEMORY_DATA=$${ROBOMEMORY_DATA:-./var} $(BIN)/robomemory serve --samples --host $(HOST) --port $(PORT)
 
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 lint: install
 	$(BIN)/ruff check .
