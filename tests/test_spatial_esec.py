@@ -61,12 +61,31 @@ def test_grammar_merges_flicker_and_removes_illegal():
 
 def test_similarity_properties():
     a, b = chain("put", 1), chain("take", 1)
-    for method in ("lcs", "lcs_soft", "padded"):
+    for method in ("lcs", "lcs_joint", "lcs_soft", "padded"):
         assert similarity(a, a, method) == pytest.approx(100.0)
         assert similarity(a, b, method) == pytest.approx(similarity(b, a, method))
         assert 0.0 <= similarity(a, b, method) < 100.0
     # put and take share their SEC (touching only) but not their ESEC
     assert similarity(a, b, blocks=("touching",)) > similarity(a, b)
+
+
+def test_chop_is_repeated_strikes_and_not_a_cut():
+    cuts = [chain("cut", s) for s in (21, 22)]
+    chops = [chain("chop", s) for s in (21, 22)]
+    ms = [c["rows"].index(["M", "S"]) for c in cuts + chops]
+    strikes = [compressed(c["touching"][r]).count("T") for c, r in zip(cuts + chops, ms, strict=True)]
+    assert strikes[:2] == [1, 1] and min(strikes[2:]) >= 4  # one slicing contact vs strikes
+    within = min(similarity(*cuts), similarity(*chops))
+    across = max(similarity(a, b) for a in cuts for b in chops)
+    assert across < within
+
+
+def test_stir_leaves_the_spoon_in_the_cup_and_differs_from_take():
+    stir, take = chain("stir", 31), chain("take", 31)
+    assert stir["roles"] == {"H": "hand", "M": "spoon", "P": "table", "S": "cup"}
+    ms = stir["rows"].index(["M", "S"])
+    assert compressed(stir["static"][ms])[-1] == "In" and stir["touching"][ms][-1] == "T"
+    assert similarity(stir, take) < similarity(stir, chain("stir", 32))
 
 
 def test_recognition_clustering_and_prediction():

@@ -278,7 +278,10 @@ def _take(sc: _Scene) -> dict[str, str]:
 
 
 def _stir(sc: _Scene) -> dict[str, str]:
-    """The spoon rests in the cup; the hand stirs with it, lifts it out, lays it on the table."""
+    """Stirring: the spoon lying on the table is picked up, dipped upright into the cup, stirred
+    in circles inside it and left standing in the cup. The spoon leaves the table (primary) and
+    joins the cup (secondary); it is inside the cup from the dip on. Laying it back on the
+    table would give exactly the SEC of cutting, which the SEC papers tell apart from stirring."""
     rng, st = sc.rng, sc.st
     length = _u(rng, 0.07, 0.085)
     lying = np.array([length, 0.008, 0.012])
@@ -287,20 +290,25 @@ def _stir(sc: _Scene) -> dict[str, str]:
     x = _u(rng, -0.15, 0.15)
     z = sc.cz - _u(rng, 0.0, 0.1)
     cup = st.add("cup", "Cup", _rest(ch, x, z), ch)
-    spoon = st.add("spoon", "Spoon", _rest(upright, x, z, -0.02), upright)
-    table = st.bodies["table"]
+    spoon = st.add("spoon", "Spoon", _rest(lying, sc.spot(x, 0.2, 0.3), z - 0.02), lying)
     sc.grasp(spoon)
+    _lift(sc, "spoon", cup, 0.05, upright)
     hand = st.bodies["hand"]
+    base = 0.015  # the cup's inner bottom is this far above the table
+    dip = base + _u(rng, 0.005, 0.012)  # stirring, the spoon tip stays this far above the table
+    bottom = cup.bottom - dip
+    st.hand_to([x, bottom - 2 * upright[1] - hand.half[1], z], sc.speed(), "spoon", upright)
     radius = _u(rng, 0.008, min(0.02, ch[0] - upright[0] - 0.006))
     period = _u(rng, 0.5, 0.8)
     centre = hand.centre.copy()
     for k in range(1, 8 * int(rng.integers(2, 5)) + 1):
         a = 2 * np.pi * k / 8
         offset = radius * np.array([np.sin(a), 0.0, np.cos(a)])
-        st.hand_to(centre + offset, 2 * np.pi * radius / period, "spoon")
-    _lift(sc, "spoon", cup, 0.05)
-    sc.put_down("spoon", table, sc.spot(x, 0.22, 0.3), z - 0.02, lying)
-    return {"M": "spoon", "P": "cup", "S": "table"}
+        st.hand_to(centre + offset, 2 * np.pi * radius / period, "spoon", upright)
+    st.hand_to(centre, 2 * np.pi * radius / period, "spoon", upright)
+    st.drop("spoon", cup.bottom - base)  # released, it slides to the bottom of the cup
+    st.hand_to(hand.centre + [0, -0.12, 0], sc.speed())
+    return {"M": "spoon", "P": "table", "S": "cup"}
 
 
 def _blade_and_food(sc: _Scene, big: bool) -> tuple[_Body, _Body]:

@@ -1,15 +1,20 @@
 """ESEC similarity, 0-100 %, selectable by name.
 
-`lcs` follows the SEC papers (Aksoy et al. 2011, used by the ESEC paper): rows are compressed
-(consecutive repeats removed) and compared by the best sub-string alignment of the shorter row
-on the longer one; rows are put in correspondence by the assignment maximising total row
-similarity (scipy's Hungarian solver); then the column sequences of the corresponding rows are
-compared by their longest common subsequence. The result is the temporal similarity
-100 * LCS / max(columns), scaled by matched rows / max(rows) so a missing row costs similarity.
-A cell matches when all chosen blocks agree. `lcs_soft` counts the fraction of agreeing cells
-per column pair instead (reduces to `lcs` on exact matches). `padded` is the column-wise
-dissimilarity of the public ESEC code: rows aligned by role pair, the shorter chain padded with
-its last column, similarity = 100 * (1 - fraction of differing cells).
+`lcs` is the SEC papers' measure (Aksoy et al. 2011, which the ESEC paper uses) applied to the
+three ESEC relation matrices. Rows are compressed (consecutive repeats removed) and compared by
+the best sub-string alignment of the shorter row on the longer one; every relation row of the
+stacked matrix counts once, so the touching, static and dynamic blocks weigh the same (as in the
+public ESEC code, where each cell's distance averages the three blocks). Rows are put in
+correspondence by the assignment maximising total row similarity (scipy's Hungarian solver).
+Then, per block, the columns of that block's own chain (the touching block alone is the SEC)
+are compared by their longest common subsequence: 100 * LCS / max(columns), scaled by matched
+rows / max(rows) so a missing row costs similarity; the result is the mean over the blocks.
+Requiring every cell of every block to agree in one joint column (`lcs_joint`) lets the noisiest
+block (dynamic) decide every match, so a chop chain, which repeats the cut's contact columns,
+scores as high as a second cut. `lcs_soft` is `lcs_joint` scoring column pairs by the fraction
+of agreeing cells. `padded` is the column-wise dissimilarity of the public ESEC code: rows
+aligned by role pair, the shorter chain padded with its last column, similarity = 100 * (1 -
+fraction of differing cells).
 """
 
 from __future__ import annotations
@@ -90,14 +95,30 @@ def lcs_length(match: np.ndarray) -> float:
     return float(prev[-1])
 
 
+def block(e: Encoded, k: int) -> Encoded:
+    """Block k alone with its own columns: the touching block alone is exactly the SEC, and
+    the ESEC paper prints each relation matrix with the columns where it changes."""
+    return Encoded(e.rows, _dedupe_columns(e.cells[:, :, k : k + 1]))
+
+
+def row_similarities(a: Encoded, b: Encoded) -> np.ndarray:
+    """ψ (rows of a, rows of b): row similarity averaged over the blocks, i.e. every relation
+    row of the stacked ESEC matrix counts once, so each block weighs the same."""
+    n_b = a.cells.shape[2]
+    psi = np.zeros((len(a.rows), len(b.rows)))
+    for k in range(n_b):
+        ca, cb = a.cells[:, :, k], b.cells[:, :, k]
+        psi += np.array([[row_similarity(ra, rb) for rb in cb] for ra in ca]).reshape(psi.shape)
+    return psi / max(n_b, 1)
+
+
 def correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray, float]:
     """Row assignment maximising row similarity; returns rows of a, rows of b, spatial %."""
-    ca, cb = _combined(a.cells), _combined(b.cells)
-    psi = np.array([[row_similarity(ra, rb) for rb in cb] for ra in ca]).reshape(len(ca), len(cb))
+    psi = row_similarities(a, b)
     same_role = np.array([[x == y for y in b.rows] for x in a.rows], float).reshape(psi.shape)
     # ties in row similarity are broken in favour of rows with the same role pair
     ra, rb = linear_sum_assignment(psi + 1e-3 * same_role, maximize=True)
-    spatial = float(psi[ra, rb].sum()) / max(len(ca), len(cb), 1)
+    spatial = float(psi[ra, rb].sum()) / max(len(a.rows), len(b.rows), 1)
     return ra, rb, spatial
 
 
@@ -121,11 +142,35 @@ def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool)
     return 100.0 * lcs_length(match) / max(ka.shape[1], kb.shape[1]) * coverage
 
 
-def lcs_details(a: Encoded, b: Encoded, soft: bool = False) -> dict[str, float]:
-    """Spatial (row) similarity and temporal similarity under the better of the two row
-    correspondences: the paper's assignment by row similarity, or equal role pairs."""
-    if a.key > b.key:  # canonical order: the measure is symmetric by construction
-        a, b = b, a
+def per_block_temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray) -> float:
+    """Mean over blocks of the temporal similarity of each block's own chain."""
+    n_b = a.cells.shape[2]
+    return float(
+        np.mean([temporal(block(a, k), block(b, k), ra, rb, False) for k in range(n_b)])
+    )
+
+
+def _canonical(a: Encoded, b: Encoded) -> tuple[Encoded, Encoded]:
+    """Arguments in a fixed order, so every measure is exactly symmetric."""
+    return (b, a) if a.key > b.key else (a, b)
+
+
+def lcs_details(a: Encoded, b: Encoded) -> dict[str, float]:
+    """The ESEC paper's measure ([8] applied to the ESEC): spatial (row) similarity from the
+    stacked relation rows, then the temporal similarity of each block's chain under that row
+    correspondence, the three blocks weighted equally."""
+    a, b = _canonical(a, b)
+    if a.cells.size == 0 or b.cells.size == 0:
+        return {"spatial": 0.0, "temporal": 0.0, "similarity": 0.0}
+    ra, rb, spatial = correspondence(a, b)
+    best = per_block_temporal(a, b, ra, rb)
+    return {"spatial": spatial, "temporal": best, "similarity": best}
+
+
+def _joint_details(a: Encoded, b: Encoded, soft: bool) -> dict[str, float]:
+    """One symbol per cell (all blocks must agree); the better of the assignment and the
+    role-pair correspondence (the measure before `lcs` became per block, kept for comparison)."""
+    a, b = _canonical(a, b)
     if a.cells.size == 0 or b.cells.size == 0:
         return {"spatial": 0.0, "temporal": 0.0, "similarity": 0.0}
     ra, rb, spatial = correspondence(a, b)
@@ -137,8 +182,12 @@ def lcs(a: Encoded, b: Encoded) -> float:
     return lcs_details(a, b)["similarity"]
 
 
+def lcs_joint(a: Encoded, b: Encoded) -> float:
+    return _joint_details(a, b, soft=False)["similarity"]
+
+
 def lcs_soft(a: Encoded, b: Encoded) -> float:
-    return lcs_details(a, b, soft=True)["similarity"]
+    return _joint_details(a, b, soft=True)["similarity"]
 
 
 def padded(a: Encoded, b: Encoded) -> float:
@@ -164,6 +213,7 @@ def padded(a: Encoded, b: Encoded) -> float:
 
 SIMILARITIES: dict[str, Callable[[Encoded, Encoded], float]] = {
     "lcs": lcs,
+    "lcs_joint": lcs_joint,
     "lcs_soft": lcs_soft,
     "padded": padded,
 }

@@ -26,20 +26,34 @@ def _pairwise(lo: np.ndarray, hi: np.ndarray):
     return lo[:, :, None, :], hi[:, :, None, :], lo[:, None, :, :], hi[:, None, :, :]
 
 
+def _axis_first(lo: np.ndarray, hi: np.ndarray):
+    """Axis-first pairwise views (3, F, N, 1) and (3, F, 1, N) of contiguous per-axis arrays:
+    every per-axis operation then reads contiguous memory instead of a stride-3 slice."""
+    lo_t, hi_t = np.ascontiguousarray(np.moveaxis(lo, -1, 0)), np.ascontiguousarray(np.moveaxis(hi, -1, 0))
+    return lo_t[..., :, None], hi_t[..., :, None], lo_t[..., None, :], hi_t[..., None, :]
+
+
+def _others(per_axis: np.ndarray) -> np.ndarray:
+    """For each axis a, the product (or AND) of the two other axes' values, (3, F, N, N)."""
+    return np.stack([per_axis[1] * per_axis[2], per_axis[0] * per_axis[2], per_axis[0] * per_axis[1]])
+
+
+def directional_axes(lo: np.ndarray, hi: np.ndarray):
+    """Per axis (3, F, N, N): the "+" relation holds (R, Be, F), the "-" one holds (L, Ab, Ba),
+    and the shadow (overlap area of the facing rectangles, the two other axes)."""
+    li, hi_, lj, hj = _axis_first(lo, hi)
+    others = _others((li <= hj) & (lj <= hi_))  # no exception condition on the other axes
+    shadow = _others(np.maximum(np.minimum(hi_, hj) - np.maximum(li, lj), 0.0))
+    return (hi_ > hj) & others, (li < lj) & others, shadow
+
+
 def directional(lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Each of R, L, Ab, Be, F, Ba as (F, N, N) booleans, plus per-axis shadows (F, N, N, 3)."""
-    li, hi_, lj, hj = _pairwise(lo, hi)
-    overlap = (li <= hj) & (lj <= hi_)  # no exception condition on that axis
-    length = np.maximum(np.minimum(hi_, hj) - np.maximum(li, lj), 0.0)
+    plus, minus, shadow = directional_axes(lo, hi)
     holds: dict[str, np.ndarray] = {}
-    shadow = np.empty(length.shape)
-    for axis, (plus, minus) in AXIS_RELATIONS.items():
-        b, c = [a for a in range(3) if a != axis]
-        others = overlap[..., b] & overlap[..., c]
-        holds[plus] = (hi_[..., axis] > hj[..., axis]) & others
-        holds[minus] = (li[..., axis] < lj[..., axis]) & others
-        shadow[..., axis] = length[..., b] * length[..., c]
-    return holds, shadow
+    for axis, (p, m) in AXIS_RELATIONS.items():
+        holds[p], holds[m] = plus[axis], minus[axis]
+    return holds, np.moveaxis(shadow, 0, -1)
 
 
 def inside(lo: np.ndarray, hi: np.ndarray, tol: Tolerances) -> np.ndarray:
@@ -76,32 +90,44 @@ def between(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return out
 
 
+#: ESEC codes of each axis' "+" and "-" relation, indexed by axis
+PLUS_CODES = np.array([CODE[p] for p, _ in AXIS_RELATIONS.values()], np.int8)
+MINUS_CODES = np.array([CODE[m] for _, m in AXIS_RELATIONS.values()], np.int8)
+
+
+def main_axis(plus: np.ndarray, minus: np.ndarray, shadow: np.ndarray, sep, fallback: bool):
+    """Axis (F, N, N) of the main relation: the holding relation with the largest shadow; when
+    none holds, the axis along which the boxes are most separated (if `fallback`)."""
+    score = np.where(plus | minus, shadow + 1.0, 0.0)
+    if fallback:
+        # No AABB rule holds (e.g. diagonal neighbours, centroid-only tracks): the axis along
+        # which the boxes are most separated decides, so every neighbour pair has a relation.
+        gap = sep()
+        none = score.max(0) == 0.0
+        score = np.where(none, 1.0 + (gap == gap.max(0)), score)
+    return score.argmax(0)
+
+
 def main_relation(
     lo: np.ndarray, hi: np.ndarray, touching: np.ndarray, neighbours: np.ndarray, tol: Tolerances
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """ESEC static code per (F, N, N) plus every relation that holds (for interval streams)."""
-    holds, shadow = directional(lo, hi)
-    li, hi_, lj, hj = _pairwise(lo, hi)
-    offset = (li + hi_) - (lj + hj)  # 2 x centre difference, subject minus object
-    score = np.where(
-        np.stack([holds[p] | holds[m] for p, m in AXIS_RELATIONS.values()], -1), shadow + 1.0, 0.0
-    )
-    if tol.fallback_static:
-        # No AABB rule holds (e.g. diagonal neighbours, centroid-only tracks): the axis along
-        # which the boxes are most separated decides, so every neighbour pair has a relation.
-        sep = np.maximum(lj - hi_, li - hj)
-        none = score.max(-1) == 0.0
-        score = np.where(none[..., None], 1.0 + (sep == sep.max(-1, keepdims=True)), score)
-    axis = score.argmax(-1)
-    positive = np.take_along_axis(offset, axis[..., None], -1)[..., 0] > 0
-    codes = np.zeros(axis.shape, np.int8)
-    for ax, (plus, minus) in AXIS_RELATIONS.items():
-        sel = axis == ax
-        only_plus = holds[plus] & ~holds[minus]
-        only_minus = holds[minus] & ~holds[plus]
-        pick_plus = only_plus | (~only_minus & positive)
-        codes[sel & pick_plus] = CODE[plus]
-        codes[sel & ~pick_plus] = CODE[minus]
+    """ESEC static code per (F, N, N) plus every relation that holds (for interval streams).
+
+    Everything is evaluated at once on axis-first (3, F, N, N) arrays; the main axis is then
+    gathered per pair and frame, so there is no Python loop over pairs, frames or axes."""
+    plus, minus, shadow = directional_axes(lo, hi)
+    li, hi_, lj, hj = _axis_first(lo, hi)
+    axis = main_axis(plus, minus, shadow, lambda: np.maximum(lj - hi_, li - hj), tol.fallback_static)
+    pick = axis[None]
+    offset = np.take_along_axis((li + hi_) - (lj + hj), pick, 0)[0]  # 2 x centre difference
+    p = np.take_along_axis(plus, pick, 0)[0]
+    m = np.take_along_axis(minus, pick, 0)[0]
+    # only one of the two holds -> that one; both or neither -> the sign of the centre offset
+    pick_plus = (p & ~m) | (~(m & ~p) & (offset > 0))
+    codes = np.where(pick_plus, PLUS_CODES[axis], MINUS_CODES[axis])
+    holds: dict[str, np.ndarray] = {}
+    for ax, (pn, mn) in AXIS_RELATIONS.items():
+        holds[pn], holds[mn] = plus[ax], minus[ax]
     touch = touching == 2
     holds["To"] = holds["Ab"] & touch
     holds["Bo"] = holds["Be"] & touch
@@ -113,9 +139,11 @@ def main_relation(
     codes[holds["In"]] = CODE["In"]
     codes[holds["Sa"]] = CODE["Sa"]
     if tol.merge_around:
-        codes[np.isin(codes, [CODE[s] for s in LATERAL])] = CODE["Ar"]
+        lateral = np.zeros(len(STATIC), bool)
+        lateral[[CODE[s] for s in LATERAL]] = True
+        codes[lateral[codes]] = CODE["Ar"]
     valid = neighbours & (touching > 0)
     codes[~valid] = CODE["A"]
     for name in holds:
-        holds[name] &= valid
+        holds[name] = holds[name] & valid
     return codes, holds
