@@ -16,8 +16,9 @@ semantics) unless named `linear`:
 * `http`: GET /memories/{id}/pose through uvicorn on a loopback port (one keep-alive client, a
   fresh server, so its bucket LRU starts cold).
 
-The last line holds `key=value` figures; `ratio_vs_knowrob_layout` and `ratio_vs_floor` compare
-warm single lookups.
+The last line holds `key=value` figures: `single_ratio_*` (warm single lookups) and `batch_ratio_*`
+(100k times per call), each with `*_meets_targets` (>= 30x the KnowRob layout and within 5x of
+the floor); `ratio_vs_knowrob_layout` and `ratio_vs_floor` repeat the single-lookup figures.
 """
 
 from __future__ import annotations
@@ -323,11 +324,34 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             store.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    figures["ratio_vs_knowrob_layout"] = figures["single_warm_per_s"] / figures["knowrob_layout_per_s"]
-    figures["ratio_vs_floor"] = figures["floor_per_s"] / figures["single_warm_per_s"]
-    figures["batch_ratio_vs_knowrob_layout"] = figures["batch_per_s"] / figures["knowrob_layout_per_s"]
-    figures["batch_ratio_vs_floor"] = figures["batch_floor_per_s"] / figures["batch_per_s"]
+    figures.update(ratios(figures))
     return figures
+
+
+#: the issue's targets: at least this many times the KnowRob layout, within this factor of the floor
+TARGET_VS_KNOWROB = 30.0
+TARGET_VS_FLOOR = 5.0
+
+
+def ratios(f: dict[str, Any]) -> dict[str, Any]:
+    """Single-lookup and batched ratios side by side, and whether each meets the targets.
+
+    `ratio_vs_knowrob_layout`/`ratio_vs_floor` are the single warm lookups (one call per time,
+    the harder case); the `batch_` ones are `PoseService.poses` on 100k times against the same
+    per-lookup KnowRob rate and a vectorised numpy floor.
+    """
+    out: dict[str, Any] = {
+        "single_ratio_vs_knowrob_layout": f["single_warm_per_s"] / f["knowrob_layout_per_s"],
+        "single_ratio_vs_floor": f["floor_per_s"] / f["single_warm_per_s"],
+        "batch_ratio_vs_knowrob_layout": f["batch_per_s"] / f["knowrob_layout_per_s"],
+        "batch_ratio_vs_floor": f["batch_floor_per_s"] / f["batch_per_s"],
+    }
+    for kind in ("single", "batch"):
+        out[f"{kind}_meets_targets"] = (out[f"{kind}_ratio_vs_knowrob_layout"] >= TARGET_VS_KNOWROB
+                                        and out[f"{kind}_ratio_vs_floor"] <= TARGET_VS_FLOOR)
+    out["ratio_vs_knowrob_layout"] = out["single_ratio_vs_knowrob_layout"]
+    out["ratio_vs_floor"] = out["single_ratio_vs_floor"]
+    return out
 
 
 def mongo_figures(args, doc, arrays, frame: str, times: np.ndarray, progress: Progress) -> dict[str, Any]:
@@ -368,8 +392,15 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     figures = run(args)
     figures["bench_s"] = time.perf_counter() - start
-    console.print(f"{figures['samples']:,} samples; lookups/s: ours {figures['single_warm_per_s']:,.0f} warm, "
-                  f"KnowRob layout {figures['knowrob_layout_per_s']:,.0f}, numpy floor {figures['floor_per_s']:,.0f}")
+    f = figures
+    console.print(
+        f"{f['samples']:,} samples, lookups/s. single: ours {f['single_warm_per_s']:,.0f} warm, KnowRob layout "
+        f"{f['knowrob_layout_per_s']:,.0f}, numpy floor {f['floor_per_s']:,.0f} -> "
+        f"{f['single_ratio_vs_knowrob_layout']:.1f}x KnowRob, {f['single_ratio_vs_floor']:.2f}x floor "
+        f"(targets met: {f['single_meets_targets']}). batched: ours {f['batch_per_s']:,.0f}, floor "
+        f"{f['batch_floor_per_s']:,.0f} -> {f['batch_ratio_vs_knowrob_layout']:.1f}x KnowRob, "
+        f"{f['batch_ratio_vs_floor']:.2f}x floor (targets met: {f['batch_meets_targets']})"
+    )
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in figures.items()))
 
 

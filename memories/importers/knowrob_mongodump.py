@@ -182,7 +182,10 @@ def local_name(iri: Any) -> str:
 GENERIC_TYPES = {"NamedIndividual", "Thing", "Action", "Task", "Event", "Object", "PhysicalObject", "TimeInterval"}
 PARENT_PROPS = {"hasConstituent", "hasPhase", "hasSubAction", "subAction"}
 CHILD_PROPS = {"isConstituentOf", "isPhaseOf"}
-PARTICIPANT_PROPS = {"hasParticipant": None, "involvesAgent": "agent", "hasAgent": "agent"}
+#: participant properties and the role they imply (the ontology's class, as `role` filters expect)
+PARTICIPANT_PROPS = {
+    "hasParticipant": None, "involvesAgent": "AgentRole", "hasAgent": "AgentRole", "isPerformedBy": "AgentRole",
+}
 FAILURE_PROPS = {"hasFailure", "eventFailure", "failure"}
 STATES = {"Failed": "failed", "Succeeded": "succeeded", "Active": "active", "Cancelled": "cancelled"}
 
@@ -273,6 +276,16 @@ def _object(g: Graph, iri: str) -> dict[str, Any]:
     return obj
 
 
+def _task_role(g: Graph, obj: str, tasks: list[Any]) -> str | None:
+    """The role `obj` plays in the action: KnowRob 2 states `obj dul:hasRole R` and
+    `task dul:isTaskOf R` (R typed by a role class such as `soma:AgentRole`)."""
+    task_roles = {str(r) for t in tasks for r in g.values(str(t), "isTaskOf")}
+    for r in g.values(obj, "hasRole"):
+        if str(r) in task_roles:
+            return g.specific_type(str(r))
+    return None
+
+
 def actions_from_triples(docs: Iterable[Mapping[str, Any]]) -> tuple[list[dict], list[dict], int]:
     """(actions, objects, number of actions skipped for want of a begin time)."""
     g = Graph(docs)
@@ -291,11 +304,13 @@ def actions_from_triples(docs: Iterable[Mapping[str, Any]]) -> tuple[list[dict],
             skipped += 1
             continue
         kind, task = _action_type(g, s)
-        participants = []
-        for prop, role in PARTICIPANT_PROPS.items():
+        roles: dict[str, str | None] = {}  # object id -> role; one entry per object
+        for prop, implied in PARTICIPANT_PROPS.items():
             for o in g.values(s, prop):
                 objects.setdefault(str(o), _object(g, str(o)))
-                participants.append({"object": local_name(o), **({"role": role} if role else {})})
+                role = _task_role(g, str(o), g.values(s, "executesTask")) or implied
+                roles[local_name(o)] = roles.get(local_name(o)) or role
+        participants = [{"object": o, **({"role": r} if r else {})} for o, r in roles.items()]
         failures = _failures(g, s, start, end)
         action = {"id": local_name(s), "type": kind, "start": start, "status": _status(g, s, end, failures), "iri": s}
         action.update({k: v for k, v in (("end", end), ("task", task)) if v is not None})

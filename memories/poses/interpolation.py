@@ -10,11 +10,13 @@ bucket's first sample, so interpolating across a bucket boundary reads one bucke
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Sequence
 
 import numpy as np
 
 from memories.poses import scalar
+from memories.poses.cache import View
 from memories.series import Bucket
 
 MODES = ("linear", "step")
@@ -82,23 +84,25 @@ def bucket_track(buckets: Sequence[Bucket]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(ts), np.vstack(vs)
 
 
-def sample_one(mode: str, bucket: Bucket, time: float) -> scalar.Pose1:
-    """One pose from one bucket (the one holding the latest sample at or before `time`)."""
-    t = bucket.t
-    i = int(t.searchsorted(time, side="right")) - 1  # the method skips numpy's dispatch wrapper
+def sample_view(mode: str, v: View, time: float) -> list[float]:
+    """One pose row `[x, y, z, qx, qy, qz, qw]` from a bucket `View` (the bucket holding the latest
+    sample at or before `time`); what `scalar.compose_rows` takes. Same formulas as `sample`."""
+    t, values, w, n, next_t, next_row = v
+    i = bisect_right(t, time) - 1
     if i < 0:
         i = 0
-    row = bucket.values[i].tolist()
+    k = w * i
+    row = values[k : k + w].tolist()
     if mode == "step":
-        return (row[0], row[1], row[2]), (row[3], row[4], row[5], row[6])
-    if i + 1 < t.shape[0]:
-        t1, nxt = float(t[i + 1]), bucket.values[i + 1].tolist()
-    elif bucket.next_t is not None:
-        t1, nxt = bucket.next_t, bucket.next_values.tolist()
+        return row
+    if i + 1 < n:
+        t1, nxt = t[i + 1], values[k + w : k + 2 * w].tolist()
+    elif next_t is not None and next_row is not None:
+        t1, nxt = next_t, next_row
     else:
-        return (row[0], row[1], row[2]), (row[3], row[4], row[5], row[6])
-    t0 = float(t[i])
-    alpha = min(max((time - t0) / (t1 - t0), 0.0), 1.0)
+        return row
+    t0 = t[i]
+    alpha = min(max((time - t0) / (t1 - t0), 0.0), 1.0) if t1 > t0 else 0.0
     p = scalar.lerp((row[0], row[1], row[2]), (nxt[0], nxt[1], nxt[2]), alpha)
     q = scalar.slerp((row[3], row[4], row[5], row[6]), (nxt[3], nxt[4], nxt[5], nxt[6]), alpha)
-    return p, q
+    return [p[0], p[1], p[2], q[0], q[1], q[2], q[3]]

@@ -9,6 +9,7 @@ and float arithmetic.
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ import numpy as np
 from memories.poses import scalar, transforms
 from memories.poses.cache import BucketCache, Ref
 from memories.poses.errors import PoseError, PoseUnknown
-from memories.poses.interpolation import bucket_track, check_mode, sample, sample_one
+from memories.poses.interpolation import bucket_track, check_mode, sample, sample_view
 from memories.poses.tf_tree import Chain, FrameTree
 from memories.series import Bucket, SeriesInfo
 from memories.store.base import Store
@@ -79,20 +80,28 @@ class Trajectory:
         }
 
 
-def _ref(info: SeriesInfo, t: float) -> Ref:
-    return ("pose", info.segment, bisect_right(info.bucket_t_first, t) - 1)
+@dataclass(frozen=True)
+class Plan:
+    """A chain precomputed for the single-lookup hot path, valid for t in [lo, hi) (one epoch).
 
+    `levels` are `(segment, bucket_t_first)` of the up levels top first, then the down levels top
+    first; `n_up` of them are up. Precomputing this once per epoch keeps the per-lookup work to
+    one bisect per level, one dict read per level and the arithmetic.
+    """
 
-def _compose_top_down(levels: Sequence[scalar.Pose1]) -> scalar.Pose1:
-    """Pose of the lowest level's frame in the topmost level's parent (levels child first)."""
-    acc = scalar.IDENTITY
-    for p in reversed(levels):
-        acc = scalar.compose(acc, p)
-    return acc
+    chain: Chain
+    lo: float
+    hi: float
+    levels: tuple[tuple[int, list[float]], ...]
+    n_up: int
+    t_last: float  # the earliest last sample over the levels: stale_for = max(0, t - t_last)
 
-
-def _stale(levels: Sequence[SeriesInfo], t: float) -> float:
-    return max([0.0, *(t - i.t_last for i in levels)])
+    @classmethod
+    def of(cls, chain: Chain, lo: float, hi: float) -> Plan:
+        up = [(i.segment, i.bucket_t_first) for i in reversed(chain.up)]
+        down = [(i.segment, i.bucket_t_first) for i in reversed(chain.down)]
+        t_last = min((i.t_last for i in chain.levels), default=float("inf"))
+        return cls(chain, lo, hi, tuple(up + down), len(up), t_last)
 
 
 class PoseService:
@@ -104,6 +113,7 @@ class PoseService:
         self.tree = FrameTree(store.series_index(memory_id, "pose"))
         self.cache = BucketCache(cache_buckets)
         self._chains: dict[tuple[str, str | None, int], Chain] = {}
+        self._plans: dict[tuple[str, str | None], Plan] = {}
 
     # ------------------------------------------------------------------ plumbing
     def _fetch(self, refs: list[Ref]) -> list[Bucket]:
@@ -120,6 +130,25 @@ class PoseService:
             self._chains[key] = chain
         return chain
 
+    def plan(self, frame: str, relative_to: str | None, t: float) -> Plan:
+        """The `Plan` of the chain in force at t; the last one per frame pair is kept, so a run of
+        lookups within one epoch (the common case: most memories have few epochs) skips even the
+        epoch bisect."""
+        pair = (frame, relative_to)
+        plan = self._plans.get(pair)
+        if plan is not None and plan.lo <= t < plan.hi:
+            return plan
+        chain = self.chain(frame, relative_to, t)
+        e = self.tree.epoch(t)
+        changes = self.tree.change_times
+        lo = changes[e] if e >= 0 else -math.inf
+        hi = changes[e + 1] if e + 1 < len(changes) else math.inf
+        plan = Plan.of(chain, lo, hi)
+        if len(self._plans) >= CHAIN_MEMO_LIMIT:
+            self._plans.clear()
+        self._plans[pair] = plan
+        return plan
+
     # ------------------------------------------------------------------ queries
     def frames(self) -> list[dict[str, Any]]:
         return self.tree.listing()
@@ -130,15 +159,21 @@ class PoseService:
         """Pose of `frame` in `relative_to` (default: its root at t) at t; raises a `PoseError`."""
         mode = check_mode(interpolation)
         t = float(t)
-        chain = self.chain(frame, relative_to, t)
-        levels = chain.levels
-        refs = [_ref(i, t) for i in levels]
-        buckets = self.cache.get_many(refs, self._fetch)
-        sampled = [sample_one(mode, buckets[r], t) for r in refs]
-        up = _compose_top_down(sampled[: len(chain.up)])
-        if chain.down:
-            up = scalar.compose(scalar.invert(_compose_top_down(sampled[len(chain.up) :])), up)
-        return PoseAnswer(frame, chain.relative_to, t, up[0], up[1], _stale(levels, t), mode)
+        plan = self.plan(frame, relative_to, t)
+        refs = [("pose", seg, bisect_right(starts, t) - 1) for seg, starts in plan.levels]
+        peek = self.cache.peek
+        views = [peek(r) for r in refs]
+        if None in views:
+            views = self.cache.views(refs, self._fetch)
+        rows = [sample_view(mode, v, t) for v in views]
+        n_up = plan.n_up
+        up = scalar.compose_rows(rows[:n_up]) if n_up else [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        if n_up < len(rows):
+            p, q = scalar.between_rows(scalar.compose_rows(rows[n_up:]), up)
+        else:
+            p, q = (up[0], up[1], up[2]), (up[3], up[4], up[5], up[6])
+        stale = t - plan.t_last
+        return PoseAnswer(frame, plan.chain.relative_to, t, p, q, stale if stale > 0.0 else 0.0, mode)
 
     def poses(
         self, frame: str, times: np.ndarray | Sequence[float], relative_to: str | None = None,

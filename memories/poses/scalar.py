@@ -71,3 +71,32 @@ def slerp(q0: Quat, q1: Quat, alpha: float) -> Quat:
 
 def lerp(a: Vec, b: Vec, alpha: float) -> Vec:
     return a[0] + (b[0] - a[0]) * alpha, a[1] + (b[1] - a[1]) * alpha, a[2] + (b[2] - a[2]) * alpha
+
+
+def compose_rows(rows: list[list[float]]) -> list[float]:
+    """Compose rows `[x, y, z, qx, qy, qz, qw]` given top first (T_0_1, T_1_2, …) into one row.
+
+    The single-lookup hot path: the same arithmetic as `compose`, on local floats, so a 5-level
+    chain makes no intermediate tuples (half the cost of folding `compose`).
+    """
+    px, py, pz, qx, qy, qz, qw = rows[0]
+    for bx, by, bz, rx, ry, rz, rw in rows[1:]:
+        cx, cy, cz = qy * bz - qz * by, qz * bx - qx * bz, qx * by - qy * bx
+        dx, dy, dz = qy * cz - qz * cy, qz * cx - qx * cz, qx * cy - qy * cx
+        px += bx + 2.0 * (qw * cx + dx)
+        py += by + 2.0 * (qw * cy + dy)
+        pz += bz + 2.0 * (qw * cz + dz)
+        qx, qy, qz, qw = (
+            qw * rx + qx * rw + qy * rz - qz * ry,
+            qw * ry - qx * rz + qy * rw + qz * rx,
+            qw * rz + qx * ry - qy * rx + qz * rw,
+            qw * rw - qx * rx - qy * ry - qz * rz,
+        )
+    return [px, py, pz, qx, qy, qz, qw]
+
+
+def between_rows(down: list[float], up: list[float]) -> Pose1:
+    """T_b_a from rows T_r_b (`down`) and T_r_a (`up`) in a common frame r."""
+    b = ((down[0], down[1], down[2]), (down[3], down[4], down[5], down[6]))
+    a = ((up[0], up[1], up[2]), (up[3], up[4], up[5], up[6]))
+    return compose(invert(b), a)

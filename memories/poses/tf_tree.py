@@ -91,31 +91,53 @@ class FrameTree:
         return bisect_right(self.change_times, t) - 1
 
     # ------------------------------------------------------------------ chains
-    def path(self, frame: str, t: float) -> list[SeriesInfo]:
-        """Series from `frame` up to its root at t, child first (empty for a root)."""
+    def walk(self, frame: str, t: float) -> tuple[list[SeriesInfo], PoseUnknown | None]:
+        """Series from `frame` upward at t, child first, until a root or a frame that has no
+        sample yet (returned as the reason the walk stopped short of a root), as tf2 walks."""
         out: list[SeriesInfo] = []
         seen = {frame}
         node = frame
-        while (info := self.in_force(node, t)) is not None:
+        while True:
+            try:
+                info = self.in_force(node, t)
+            except PoseUnknown as exc:
+                return out, exc
+            if info is None:
+                return out, None
             out.append(info)
             node = info.attrs["parent"]
             if node in seen:
                 raise NotConnected(frame, node, t, "the frame tree has a cycle")
             seen.add(node)
+
+    def path(self, frame: str, t: float) -> list[SeriesInfo]:
+        """Series from `frame` up to its root at t, child first (empty for a root)."""
+        out, error = self.walk(frame, t)
+        if error is not None:
+            raise error
         return out
 
     def chain(self, frame: str, relative_to: str | None, t: float) -> Chain:
-        """The chain from `frame` to `relative_to` at t (None: `frame`'s root at t)."""
-        up = self.path(frame, t)
+        """The chain from `frame` to `relative_to` at t (None: `frame`'s root at t).
+
+        Only the levels below the common ancestor are needed, so (as in tf2) a frame whose
+        ancestors above that point have no sample yet still has a pose; only the default target
+        (the root) must be reachable.
+        """
+        up, up_error = self.walk(frame, t)
+        if up_error is not None and relative_to is None:
+            raise up_error
         top = up[-1].attrs["parent"] if up else frame
         target = top if relative_to is None else relative_to
-        down = self.path(target, t)
+        down, down_error = self.walk(target, t)
         up_nodes = [frame] + [i.attrs["parent"] for i in up]
         down_nodes = [target] + [i.attrs["parent"] for i in down]
-        if up_nodes[-1] != down_nodes[-1]:
-            raise NotConnected(frame, target, t, f"their roots are {up_nodes[-1]!r} and {down_nodes[-1]!r}")
         common = set(down_nodes)
-        k = next(i for i, n in enumerate(up_nodes) if n in common)
+        k = next((i for i, n in enumerate(up_nodes) if n in common), None)
+        if k is None:
+            if up_error is not None or down_error is not None:
+                raise up_error or down_error
+            raise NotConnected(frame, target, t, f"their roots are {up_nodes[-1]!r} and {down_nodes[-1]!r}")
         ancestor = up_nodes[k]
         m = down_nodes.index(ancestor)
         return Chain(frame, target, ancestor, tuple(up[:k]), tuple(down[:m]))
