@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from parsers.spatial import ESECModel, cluster_accuracy, esec_from_memory  # noqa: E402
 from parsers.spatial.prediction import predict  # noqa: E402
-from parsers.spatial.scenes import ACTIONS, generate  # noqa: E402
+from parsers.spatial.scenes import ACTIONS, Recording, generate  # noqa: E402
 from parsers.spatial.similarity import similarity_matrix  # noqa: E402
 from parsers.spatial.streams import relation_arrays  # noqa: E402
 from parsers.spatial.timeline import Scene  # noqa: E402
@@ -153,8 +153,11 @@ def chains(demos):
 
 
 def recognition(quick: bool) -> dict[str, float]:
+    """Train on 8 x 5 demos, cluster 8 x 15 (8 x 6 with --quick, so the quick run stays under a
+    minute on a loaded 2-core machine; `similarity_matrix_s` is then for those 48 ESECs), and
+    classify 8 x 3 recording-like demos (segment centroids, key-frame contacts, second hand)."""
     train = [generate(a, 1000 + k) for a in ACTIONS for k in range(5)]
-    test = [generate(a, 5000 + k) for a in ACTIONS for k in range(15)]
+    test = [generate(a, 5000 + k) for a in ACTIONS for k in range(6 if quick else 15)]
     Xtr, ytr = chains(train), [d.label for d in train]
     Xte, yte = chains(test), [d.label for d in test]
     t0 = time.perf_counter()
@@ -176,13 +179,15 @@ def recognition(quick: bool) -> dict[str, float]:
     sec = ESECModel(blocks=("touching",)).fit(Xtr, ytr)
     out["sec_accuracy"] = cluster_accuracy(sec.cluster(Xte, order=order), yte)
     out["sec_nn_accuracy"] = sec.score(Xte, yte)
-    subset = range(0, len(Xte), 12) if quick else range(len(Xte))
+    subset = range(0, len(Xte), 6) if quick else range(len(Xte))
     cache: dict = {}
     times = [
         predict(model, Xte[i], truth=yte[i], cache=cache)["prediction_time"]
         for i in tqdm(subset, desc="predict", file=sys.stderr, leave=False)
     ]
     out["prediction_pct"] = 100.0 * float(np.mean(times))
+    rec = [generate(a, 7000 + k, recording=Recording(noise=0.01)) for a in ACTIONS for k in range(3)]
+    out["rec_accuracy"] = model.score(chains(rec), [d.label for d in rec])
     out["prediction_demos"] = float(len(times))
     return out
 

@@ -19,6 +19,7 @@ from parsers.spatial.similarity import SIMILARITIES, similarity, similarity_matr
 from parsers.spatial.streams import interval_records, relation_arrays
 from parsers.spatial.timeline import build_scene, part_aliases
 from parsers.spatial.tolerances import DEFAULT, Tolerances
+from parsers.spatial.touching import alias_contacts
 
 __all__ = [
     "CALCULI",
@@ -47,12 +48,17 @@ def tolerances_for(memory: Memory, tol: Tolerances = DEFAULT) -> Tolerances:
 
 
 def declared_hands(memory: Memory) -> list[str]:
-    """Objects whose type names a hand or gripper, or flagged `hand: true`."""
-    return [
+    """Hands listed in `memory.meta.hands`, then objects whose type names a hand or gripper
+    or that are flagged `hand: true` (a segment id listed as a hand counts for its object)."""
+    aliases = part_aliases(memory.items("objects"))
+    meta = memory.header.get("meta") or {}
+    listed = meta.get("hands") or ([meta["hand"]] if meta.get("hand") else [])
+    typed = [
         o["id"]
         for o in memory.items("objects")
         if o.get("hand") is True or HAND_TYPES.search(str(o.get("type", "")))
     ]
+    return list(dict.fromkeys(aliases.get(h, h) for h in [*listed, *typed]))
 
 
 def relations_context(
@@ -62,10 +68,11 @@ def relations_context(
     if not memory.geometry:
         return None
     tol = tolerances_for(memory, tol)
-    scene = build_scene(memory.geometry, up=tol.up, aliases=part_aliases(memory.items("objects")))
+    aliases = part_aliases(memory.items("objects"))
+    scene = build_scene(memory.geometry, up=tol.up, aliases=aliases, tol=tol)
     if scene.t.shape[0] == 0:
         return None
-    return relation_arrays(scene, tol, memory.items("contacts"), calculi)
+    return relation_arrays(scene, tol, alias_contacts(memory.items("contacts"), aliases), calculi)
 
 
 def _esec_item(memory: Memory, chain: Mapping[str, Any], action: Mapping | None) -> dict:

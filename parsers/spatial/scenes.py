@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from memories.model import FORMAT, GeometryTrack, Memory
+from parsers.spatial.tolerances import canonical_rotation
 
 ACTIONS = ("push", "put", "take", "stir", "cut", "chop", "hide", "uncover")
 G = 9.81
@@ -51,6 +52,7 @@ class Demo:
     objects: list[dict[str, Any]]
     roles: dict[str, str]
     seed: int
+    meta: dict[str, Any] = field(default_factory=dict)
 
     def memory(self) -> Memory:
         """As a memory with one action spanning the scene, for `parsers.spatial.derive`."""
@@ -58,7 +60,7 @@ class Demo:
         t1 = max(float(tr.t[-1]) for tr in self.tracks)
         doc = {
             "format": FORMAT,
-            "memory": {"id": f"synthetic-{self.label}-{self.seed}", "name": self.label},
+            "memory": {"id": f"synthetic-{self.label}-{self.seed}", "name": self.label, "meta": self.meta},
             "objects": self.objects,
             "actions": [
                 {
@@ -450,6 +452,117 @@ def _contacts(clean, threshold: float) -> list[dict[str, Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class Recording:
+    """What a vision pipeline delivers instead of clean boxes (`generate(..., recording=…)`).
+
+    Per-frame segment centroids only (no boxes), `segments` segments per physical object with
+    ids `<object>_seg<k>` declared in the object's `parts` (and as objects of type `Segment`,
+    as format v1 wants every referenced id declared), each with its own fixed offset inside
+    the object and Gaussian noise `noise` (m, per axis); contacts only at key frames: one longer
+    than `long_contact` s as instants where it starts and ends (plus one every `key_every` s
+    while it lasts; 0 = none), a shorter one as its short interval, naming one random segment
+    of each object; `drop` of the frames lost for every
+    object and per object `occlusions` gaps of 0.1–0.3 s; a second, idle hand (`second_hand`)
+    resting on the table or hovering; distractors sliding around (`moving_distractors`, m/s);
+    data axes with the declared `up` ("+z" for a z-up robot frame, "-y" for camera axes).
+    """
+
+    noise: float = 0.02
+    segments: tuple[int, int] = (1, 3)
+    key_every: float = 0.0
+    long_contact: float = 0.5
+    drop: float = 0.1
+    occlusions: int = 1
+    second_hand: bool = True
+    moving_distractors: float = 0.05
+    up: str = "+z"
+
+
+def _segment_offsets(rng, half: np.ndarray, n: int) -> np.ndarray:
+    """Where each segment's centroid sits inside the object (fractions of the half extents)."""
+    if n == 1:
+        return np.zeros((1, 3))
+    return rng.uniform(-0.6, 0.6, (n, 3)) * half
+
+
+def _second_hand(sc_side: float, cz: float, t: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Centre and half size of an idle hand on the other side: resting on the table top (it
+    touches the table all along) or hovering above it, drifting a few centimetres."""
+    half = _half(rng, (0.035, 0.045), (0.025, 0.035), (0.035, 0.045))
+    resting = bool(rng.random() < 0.5)
+    y = -half[1] if resting else -half[1] - _u(rng, 0.08, 0.15)
+    base = np.array([-0.45 * sc_side, y, cz + _u(rng, -0.25, -0.15)])
+    phase = rng.uniform(0, 2 * np.pi)
+    drift = 0.03 * np.stack([np.sin(0.7 * t + phase), 0 * t, np.cos(0.5 * t + phase)], 1)
+    return base + drift, half, resting
+
+
+def _key_contacts(
+    contacts: list[dict[str, Any]], parts: dict[str, list[str]], key_every: float, long: float, rng
+) -> list[dict[str, Any]]:
+    """Contacts as a key-frame detector reports them, naming one segment per object: a contact
+    longer than `long` seconds only as instants where it starts and ends (plus one every
+    `key_every` s), a shorter one (a chopping strike) as its short interval."""
+    out = []
+    for c in contacts:
+        a, b = c["objects"]
+        marks: list[tuple[float, float]] = []
+        for t0, t1 in c["intervals"]:
+            if t1 - t0 <= long:
+                marks.append((t0, t1))
+                continue
+            inner = np.arange(t0 + key_every, t1, key_every).tolist() if key_every > 0 else []
+            marks += [(x, x) for x in (t0, *inner, t1)]
+        seg_a, seg_b = str(rng.choice(parts[a])), str(rng.choice(parts[b]))
+        out.append({"id": c["id"], "objects": [seg_a, seg_b], "intervals": [list(m) for m in sorted(set(marks))]})
+    return out
+
+
+def _recording(sc: _Scene, fps: float, rec: Recording, rng, threshold: float):
+    """Tracks, contacts, objects and header meta of a recording-like demonstration."""
+    st = sc.st
+    end = st.t
+    t_all = np.arange(0.0, end + 0.5 / fps, 1.0 / fps)
+    t_all = t_all[(rng.random(t_all.shape[0]) >= rec.drop) | (np.arange(t_all.shape[0]) == 0)]
+    clean: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    types: dict[str, str] = {}
+    for b in st.bodies.values():
+        kt = np.array([k[0] for k in b.keys])
+        kc = np.array([k[1] for k in b.keys])
+        kh = np.array([k[2] for k in b.keys])
+        t0, t1 = b.span[0], b.span[1] if b.span[1] is not None else end
+        tt = t_all[(t_all >= t0 - 1e-9) & (t_all <= t1 + 1e-9)]
+        c = np.stack([np.interp(tt, kt, kc[:, a]) for a in range(3)], 1)
+        h = np.stack([np.interp(tt, kt, kh[:, a]) for a in range(3)], 1)
+        if b.id.startswith("distractor") and rec.moving_distractors:
+            c[:, 0] += rec.moving_distractors * np.sin(tt * rng.uniform(0.5, 1.0) + rng.uniform(0, 6))
+        clean[b.id], types[b.id] = (tt, c - h, c + h), b.type
+    if rec.second_hand:
+        c, h, _ = _second_hand(sc.side, sc.cz, t_all, rng)
+        clean["hand2"], types["hand2"] = (t_all, c - h, c + h), "Hand"
+    contacts = _contacts(clean, threshold)
+    rot = canonical_rotation(rec.up)  # camera = rot @ data, so data rows = camera rows @ rot
+    tracks, parts = [], {}
+    for oid, (tt, lo, hi) in clean.items():
+        n_seg = int(rng.integers(rec.segments[0], rec.segments[1] + 1))
+        parts[oid] = [f"{oid}_seg{k + 1}" for k in range(n_seg)]
+        offsets = _segment_offsets(rng, (hi[0] - lo[0]) / 2, n_seg)
+        for k, seg in enumerate(parts[oid]):
+            keep = np.ones(tt.shape[0], bool)
+            for _ in range(rec.occlusions):
+                if tt.shape[0] > 30 and rng.random() < 0.5:
+                    g0 = _u(rng, tt[0], tt[-1])
+                    keep &= ~((tt >= g0) & (tt <= g0 + _u(rng, 0.1, 0.3)))
+            keep[[0, -1]] = True
+            centre = (lo + hi)[keep] / 2 + offsets[k] + rng.normal(0, rec.noise, (int(keep.sum()), 3))
+            tracks.append(GeometryTrack(seg, tt[keep], centroid=centre @ rot, extra={}))
+    objects = [{"id": oid, "type": types[oid], "parts": parts[oid]} for oid in clean]
+    objects += [{"id": seg, "type": "Segment"} for oid in clean for seg in parts[oid]]
+    meta = {"up": rec.up, "hands": ["hand", "hand2"] if rec.second_hand else ["hand"]}
+    return tracks, _key_contacts(contacts, parts, rec.key_every, rec.long_contact, rng), objects, meta
+
+
 def generate(
     action: str,
     seed: int = 0,
@@ -459,13 +572,20 @@ def generate(
     centroid_only: bool = False,
     with_contacts: bool = False,
     contact_threshold: float = 0.005,
+    recording: Recording | None = None,
 ) -> Demo:
-    """One demonstration of `action`; the same (action, seed) always gives the same scene."""
+    """One demonstration of `action`; the same (action, seed) always gives the same scene.
+
+    With `recording` the scene is rendered as a vision pipeline would deliver it (see
+    `Recording`); the choreography is the same as without it for the same seed."""
     rng = np.random.default_rng([ACTIONS.index(action), seed])
     n_d = int(rng.integers(0, 4)) if distractors is None else distractors
     sc = _Scene(rng, n_d)
     roles = SCRIPTS[action](sc)
     sc.finish()
+    if recording is not None:
+        tracks, contacts, objects, meta = _recording(sc, fps, recording, rng, contact_threshold)
+        return Demo(action, tracks, contacts, "hand", objects, {"H": "hand", **roles}, seed, meta)
     tracks, clean = _tracks(sc.st, fps, noise, rng, centroid_only)
     contacts = _contacts(clean, contact_threshold) if with_contacts or centroid_only else []
     objects = [{"id": b.id, "type": b.type} for b in sc.st.bodies.values()]

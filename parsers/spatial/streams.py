@@ -16,6 +16,7 @@ from memories.model import GeometryTrack
 from parsers.spatial.registry import CALCULI, DEFAULT_CALCULI, Context
 from parsers.spatial.timeline import Scene, build_scene
 from parsers.spatial.tolerances import DEFAULT, Tolerances
+from parsers.spatial.touching import alias_contacts
 from parsers.spatial.vocab import DYNAMIC, NAMES
 
 #: relations that do not depend on argument order; reported once per unordered pair
@@ -42,8 +43,8 @@ def relations_from_tracks(
     aliases: Mapping[str, str] | None = None,
     calculi: Sequence[str] = DEFAULT_CALCULI,
 ) -> Context:
-    scene = build_scene(tracks, up=tol.up, aliases=aliases)
-    return relation_arrays(scene, tol, contacts, calculi)
+    scene = build_scene(tracks, up=tol.up, aliases=aliases, tol=tol)
+    return relation_arrays(scene, tol, alias_contacts(contacts, aliases or {}), calculi)
 
 
 def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

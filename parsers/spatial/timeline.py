@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from memories.model import GeometryTrack
-from parsers.spatial.tolerances import canonical_rotation
+from parsers.spatial.tolerances import DEFAULT, Tolerances, canonical_rotation
 
 EPS = 1e-6  # time tolerance, matching the rounding of `common_times`
 
@@ -79,10 +79,42 @@ def _corners(track: GeometryTrack) -> tuple[np.ndarray, np.ndarray, bool]:
     return c, c, False
 
 
-def _resample(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Linear interpolation inside the track's span, NaN outside (the object is absent)."""
+def moving_average(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred running mean along axis 0 (shrinking at the ends), NaN-free input."""
+    if w <= 1 or x.shape[0] < 2:
+        return x
+    h = w // 2
+    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, 0)])
+    i = np.arange(x.shape[0])
+    lo, hi = np.clip(i - h, 0, x.shape[0]), np.clip(i + h + 1, 0, x.shape[0])
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    return (c[hi] - c[lo]) / (hi - lo).reshape(shape)
+
+
+def in_long_gap(t_src: np.ndarray, t: np.ndarray, max_gap: float) -> np.ndarray:
+    """Frames strictly inside a gap of the source samples longer than `max_gap` seconds: the
+    object was not seen for that long (it left the scene), so it is absent there."""
+    j = np.clip(np.searchsorted(t_src, t), 1, max(t_src.shape[0] - 1, 1))
+    if t_src.shape[0] < 2:
+        return np.zeros(t.shape[0], bool)
+    a, b = t_src[j - 1], t_src[j]
+    return (b - a > max_gap) & (t > a + EPS) & (t < b - EPS)
+
+
+def smooth_track(t_src: np.ndarray, values: np.ndarray, w: int, max_gap: float) -> np.ndarray:
+    """Centroid noise reduction: a centred running mean of `w` samples, never across a gap
+    longer than `max_gap` (the pieces of a track are smoothed separately)."""
+    if w <= 1:
+        return values
+    cuts = np.flatnonzero(np.diff(t_src) > max_gap) + 1
+    return np.concatenate([moving_average(v, w) for v in np.split(values, cuts)]) if values.size else values
+
+
+def _resample(t_src: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap: float = np.inf) -> np.ndarray:
+    """Linear interpolation inside the track's span, NaN outside (the object is absent) and
+    inside gaps longer than `max_gap`; shorter gaps (dropped frames, occlusion) interpolate."""
     out = np.full((t.shape[0], values.shape[1]), np.nan)
-    inside = (t >= t_src[0] - EPS) & (t <= t_src[-1] + EPS)
+    inside = (t >= t_src[0] - EPS) & (t <= t_src[-1] + EPS) & ~in_long_gap(t_src, t, max_gap)
     if t_src.shape[0] == 1:
         out[inside] = values[0]
         return out
@@ -106,8 +138,14 @@ def build_scene(
     up: str = "-y",
     aliases: Mapping[str, str] | None = None,
     times: np.ndarray | None = None,
+    tol: Tolerances = DEFAULT,
 ) -> Scene:
     """Merge, resample and rotate tracks into a `Scene`.
+
+    Centroid-only tracks (vision segment centroids) are smoothed over `tol.smooth_frames`
+    (at the reference rate, rescaled to the track's own rate) before they are merged, so
+    centroid noise neither makes static relations flicker nor counts as motion (P3). Gaps
+    longer than `tol.max_gap` are absence; shorter ones are interpolated.
 
     Point clouds, when a track carries them in `extra["points"]` (one (k, 3) array per sample),
     are kept per frame by nearest sample and rotated like the boxes.
@@ -129,9 +167,12 @@ def build_scene(
         n = ids.index(aliases.get(tr.object, tr.object))
         t_src = np.asarray(tr.t, float)
         a, b, boxed = _corners(tr)
+        if not boxed and t_src.shape[0] > 1:
+            rate = 1.0 / max(float(np.median(np.diff(t_src))), 1e-9)
+            a = b = smooth_track(t_src, a, tol.frames_for(tol.smooth_frames, rate), tol.max_gap)
         ra, rb = a @ rot.T, b @ rot.T
         a, b = np.minimum(ra, rb), np.maximum(ra, rb)
-        sa, sb = _resample(t_src, a, t), _resample(t_src, b, t)
+        sa, sb = _resample(t_src, a, t, tol.max_gap), _resample(t_src, b, t, tol.max_gap)
         ok = ~np.isnan(sa[:, 0])
         lo[:, n] = np.where(ok[:, None], np.fmin(lo[:, n], sa), lo[:, n])
         hi[:, n] = np.where(ok[:, None], np.fmax(hi[:, n], sb), hi[:, n])

@@ -30,6 +30,11 @@ class Tolerances:
     up: str = "-y"  # camera convention: y points down, so "up" is -y; robots declare "+z"
     merge_around: bool = True  # ESEC: {L, R, F, Ba} -> Ar, as in the paper
     fallback_static: bool = True  # when no AABB rule holds, use the dominant offset axis
+    key_contact_frames: float = 2.0  # contact intervals this short (reference frames) are key frames
+    contact_apart: float = 0.02  # m: key-frame contacts hold unless the pair separates vertically
+    contact_slide: float = 0.1  # m: … or slides this far (mean deviation over the gap)
+    smooth_frames: int = 3  # centroid-only tracks: centred running mean over this many frames
+    max_gap: float = 1.0  # s: longer gaps in a track are absence (A), shorter ones interpolated
 
     @property
     def theta_seconds(self) -> float:

@@ -66,6 +66,103 @@ def contact_mask(
     return mask
 
 
+def alias_contacts(contacts: Iterable[Mapping], aliases: Mapping[str, str]) -> list[dict]:
+    """Contacts that name segments (an object's `parts`) as contacts of the physical objects.
+
+    A vision pipeline reports contacts between segments (`cup_seg2` touches `hand_seg1`); the
+    relations are between objects, so both ids go through the part -> object map. A contact
+    between two segments of one object says nothing about other objects and is dropped."""
+    out = []
+    for c in contacts:
+        a, b = (aliases.get(o, o) for o in c["objects"])
+        if a != b:
+            out.append({**c, "objects": [a, b]})
+    return out
+
+
+def split_intervals(
+    intervals: Iterable[Iterable[float]], key_span: float
+) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """(key-frame marks, real intervals): intervals no longer than `key_span` are key frames."""
+    key, real = [], []
+    for t0, t1 in intervals:
+        (key if t1 - t0 <= key_span else real).append((float(t0), float(t1)))
+    return key, real
+
+
+def gap_deviation(rel: np.ndarray, s: int, e: int, h: int = 2) -> np.ndarray:
+    """Per axis, for the frames strictly between marks s and e, how far the relative vector is
+    from its value at the nearer (in vector terms) of the two marks, (e - s - 1, 3). A mark's
+    value is the mean over it and the `h` frames next to it inside the gap (the frames a hold
+    would fill), so one noisy centroid at the key frame does not decide the hold."""
+    inner = rel[s + 1 : e]
+    ref_s, ref_e = rel[s : min(s + h + 1, e)].mean(0), rel[max(e - h, s + 1) : e + 1].mean(0)
+    d_s, d_e = np.abs(inner - ref_s), np.abs(inner - ref_e)
+    nearer_s = np.linalg.norm(d_s, axis=1) <= np.linalg.norm(d_e, axis=1)
+    return np.where(nearer_s[:, None], d_s, d_e)
+
+
+def held(dev: np.ndarray, tol: Tolerances) -> bool:
+    """Did a pair stay in contact over a gap, given `gap_deviation`? Vertically (objects in
+    contact separate along the up axis) the median must stay within `tol.contact_apart`;
+    overall (sliding contact) the mean within `tol.contact_slide`."""
+    return bool(
+        np.median(dev[:, 1]) <= tol.contact_apart
+        and np.linalg.norm(dev, axis=1).mean() <= tol.contact_slide
+    )
+
+
+def hold_between_keys(
+    key: np.ndarray, real: np.ndarray, rel: np.ndarray, present: np.ndarray, tol: Tolerances
+) -> np.ndarray:
+    """Touching per frame of one pair from key-frame marks (`key`) and real intervals (`real`).
+
+    Contacts given only at key frames (instants where a contact starts, ends or is sampled)
+    hold in between when both bounding frames are key marks, both objects stay present and
+    they do not move apart. Without boxes, "apart" is judged on the relative centroid vector
+    `rel` (F, 3) against its values at the two marks (`held`): a chopping knife lifted between
+    strikes or a cup lifted off the table (however far the table's centroid is) separates
+    vertically; a knife sawing along a cucumber or a spoon stirring slides but keeps touching;
+    a bowl lowered over an item moves once and then rests at the later mark's offset. A
+    median and a mean, not the maximum, keep centroid noise over a long hold from
+    breaking it."""
+    mask = key | real
+    marked = np.flatnonzero(mask)
+    out = mask.copy()
+    if marked.shape[0] < 2:
+        return out
+    a, b = marked[:-1], marked[1:]
+    for s, e in zip(a[b - a > 1].tolist(), b[b - a > 1].tolist(), strict=True):
+        if key[s] and key[e] and present[s : e + 1].all() and held(gap_deviation(rel, s, e), tol):
+            out[s + 1 : e] = True
+    return out
+
+
+def contact_override(
+    scene: Scene, contacts: Iterable[Mapping], tol: Tolerances
+) -> dict[tuple[int, int], np.ndarray]:
+    """Upstream touching per named pair (i < j), every contact entry of the pair combined."""
+    index = {oid: n for n, oid in enumerate(scene.ids)}
+    key_span = tol.key_contact_frames / tol.reference_fps
+    keys: dict[tuple[int, int], np.ndarray] = {}
+    reals: dict[tuple[int, int], np.ndarray] = {}
+    for c in contacts:
+        a, b = c["objects"]
+        if a not in index or b not in index or a == b:
+            continue
+        pair = tuple(sorted((index[a], index[b])))
+        k, r = split_intervals(c.get("intervals") or [], key_span)
+        keys[pair] = keys.get(pair, np.zeros(scene.t.shape[0], bool)) | contact_mask(scene.t, k)
+        reals[pair] = reals.get(pair, np.zeros(scene.t.shape[0], bool)) | contact_mask(scene.t, r)
+    present, centre = scene.present, scene.centre
+    return {
+        (i, j): hold_between_keys(
+            keys[i, j], reals[i, j], centre[:, i] - centre[:, j], present[:, i] & present[:, j], tol
+        )
+        for i, j in keys
+    }
+
+
 def touching(
     scene: Scene,
     tol: Tolerances,
@@ -77,13 +174,8 @@ def touching(
     gap = refine_with_clouds(scene, gap, tol)
     boxed = scene.has_box[:, :, None] & scene.has_box[:, None, :]
     touch = boxed & (gap <= tol.contact)
-    index = {oid: n for n, oid in enumerate(scene.ids)}
-    for c in contacts:
-        a, b = c["objects"]
-        if a in index and b in index:
-            m = contact_mask(scene.t, c.get("intervals") or [])
-            i, j = index[a], index[b]
-            touch[:, i, j] = touch[:, j, i] = m
+    for (i, j), m in contact_override(scene, contacts, tol).items():
+        touch[:, i, j] = touch[:, j, i] = m
     present = scene.present
     both = present[:, :, None] & present[:, None, :]
     codes = np.where(both, np.where(touch, T, N), A).astype(np.int8)
