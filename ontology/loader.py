@@ -7,6 +7,7 @@ never from the reasoner.
 
 from __future__ import annotations
 
+import re
 from functools import cache
 from pathlib import Path
 
@@ -76,9 +77,41 @@ def superclasses() -> dict[str, frozenset[str]]:
     return closed
 
 
+_CAMEL_WORD = re.compile(r"[A-Z][a-z0-9]*|[a-z0-9]+")
+
+
+@cache
+def head_class(type_name: str) -> str | None:
+    """The TBox class a type name stands for: itself if known, else its head noun.
+
+    KnowRob and SOMA class names are English compounds whose last word is the head
+    (`DrinkingMug` is a Mug, `RightHand` a Hand, `KitchenCounter` a Counter), so a type
+    the TBox does not define is read as the longest known CamelCase suffix of its name.
+    Only suffixes are tried, so `HandTowel` is not a Hand and `TableCloth` not a Table.
+    """
+    known = superclasses()
+    if type_name in known:
+        return type_name
+    words = _CAMEL_WORD.findall(type_name.split(":")[-1].replace("-", "").replace("_", ""))
+    for i in range(1, len(words)):
+        suffix = "".join(words[i:])
+        if suffix in known:
+            return suffix
+    return None
+
+
 def is_a(type_name: str | None, cls: str) -> bool:
-    """Whether the ontology class `type_name` is `cls` or one of its subclasses."""
-    return bool(type_name) and cls in superclasses().get(type_name, frozenset((type_name,)))
+    """Whether the ontology class `type_name` is `cls` or one of its subclasses.
+
+    A name the TBox does not know is judged by its head noun (`head_class`), so objects of
+    other logs' vocabularies (`DrinkingMug`, `RightHand`) still get their physical roles.
+    """
+    if not type_name:
+        return False
+    if type_name == cls:
+        return True
+    head = head_class(type_name)
+    return head is not None and cls in superclasses()[head]
 
 
 def subclasses(cls: str) -> frozenset[str]:

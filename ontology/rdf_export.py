@@ -23,7 +23,7 @@ import rdflib
 from rdflib.namespace import OWL, RDF, RDFS, XSD
 
 from memories.model import Memory
-from ontology.loader import DUL, FE, known_class
+from ontology.loader import DUL, FE, head_class, known_class
 from parsers import allen
 from parsers.force.kinds import Kinds
 
@@ -80,10 +80,13 @@ class _Builder:
             s = self.iri(o["id"])
             self.common(s, o)
             t = o.get("type")
+            head = head_class(t) if t else None
             if t and known_class(t):
                 self.add(s, RDF.type, FE[t])
             else:
-                self.add(s, RDF.type, FE.PhysicalObject)
+                # a type of another vocabulary: typed by its head noun when the TBox has it
+                # (`DrinkingMug` is an fe:Mug), and kept under its own KnowRob IRI
+                self.add(s, RDF.type, FE[head] if head else FE.PhysicalObject)
                 if t:
                     self.add(s, RDF.type, KNOWROB[quote(t, safe="-._~")])
             for flag, cls in (("supporting_surface", FE.SupportingSurface), ("container", FE.Container)):

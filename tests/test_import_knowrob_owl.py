@@ -156,7 +156,15 @@ def test_owl_namedindividual_lowercase_and_generic_log():
     acts = {a["id"]: a for a in doc["actions"]}
     assert acts["Act_2"]["parent"] == "Act_1" and acts["Act_2"]["status"] == "failed"
     assert acts["Act_2"]["failures"] == [
-        {"id": "F_1", "type": "ObjectNotFound", "time": 105.0, "handler": None, "handlers": [], "label": "not found"}
+        {
+            "id": "F_1",
+            "type": "ObjectNotFound",
+            "types": ["ObjectNotFound"],
+            "time": 105.0,
+            "handler": None,
+            "handlers": [],
+            "label": "not found",
+        }
     ]
     assert acts["Act_1"]["participants"] == [{"object": "Mug_1", "role": "objectActedOn"}]
     assert doc["objects"][0]["type"] == "Mug" and doc["objects"][0]["container"]

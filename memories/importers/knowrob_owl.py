@@ -33,7 +33,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import rdflib
-from rdflib.namespace import OWL, RDF
+from rdflib.namespace import OWL, RDF, RDFS
 
 from memories.validation import InvalidMemory, Problem
 from ontology.loader import is_a, local_name
@@ -89,6 +89,11 @@ class _Graph:
                 continue
             self.props[s][local_name(p)].append(o)
         self.individuals = [s for s in self.types if isinstance(s, rdflib.URIRef)]
+        #: the log's own class hierarchy (local names): `ObjectNotFound ⊑ CRAMFailure`.
+        self.subclass_of: dict[str, set[str]] = defaultdict(set)
+        for sub, sup in g.subject_objects(RDFS.subClassOf):
+            if isinstance(sup, rdflib.URIRef):
+                self.subclass_of[local_name(sub)].add(local_name(sup))
 
     def one(self, s, prop: str):
         vals = self.props.get(s, {}).get(prop)
@@ -222,9 +227,47 @@ def _object(node, types: list[str]) -> dict[str, Any]:
     return obj
 
 
-def _first_type(G: _Graph, s) -> str:
-    types = G.types.get(s) or []
-    return types[0] if types else "Action"
+def _ancestors(G: _Graph, name: str) -> set[str]:
+    """Superclasses of a class local name, from the log's axioms and the TBox (itself excluded)."""
+    out: set[str] = set()
+    todo = [name]
+    while todo:
+        for sup in G.subclass_of.get(todo.pop(), ()):
+            if sup not in out:
+                out.add(sup)
+                todo.append(sup)
+    return out
+
+
+def _types_most_specific_first(G: _Graph, s) -> list[str]:
+    """An individual's types, most specific first, ties by name (deterministic).
+
+    A failure typed both `ObjectNotFound` and its superclass `CRAMFailure` is an
+    ObjectNotFound: a type that is a superclass of another of the individual's types (by the
+    log's `rdfs:subClassOf` axioms or the TBox) goes last. rdflib's triple order is not
+    stable, so "the first rdf:type" would be arbitrary.
+    """
+    types = sorted(set(G.types.get(s) or ()))
+    general = {
+        t
+        for t in types
+        for u in types
+        if u != t and (t in _ancestors(G, u) or (is_a(u, t) and not is_a(t, u)))
+    }
+    return [t for t in types if t not in general] + [t for t in types if t in general]
+
+
+def _failure_types(G: _Graph, f, ftype: str) -> list[str]:
+    """A failure's classes for `type=` filters: its rdf:types (most specific first), then
+    the superclasses the log declares for them (`ObjectNotFound ⊑ CRAMFailure`)."""
+    own = _types_most_specific_first(G, f) or [ftype]
+    inherited = sorted({a for t in own for a in _ancestors(G, t)} - set(own))
+    return own + inherited
+
+
+def _first_type(G: _Graph, s, default: str = "Action") -> str:
+    types = _types_most_specific_first(G, s)
+    return types[0] if types else default
 
 
 def _status(G: _Graph, s, end: float | None) -> str:
@@ -268,22 +311,19 @@ def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
         for f in G.all(s, "caughtFailure"):
             catchers[f].append(s)
 
-    def ancestors(a):
-        while a in parent:
-            a = parent[a]
-            yield a
-
-    counts: Counter = Counter()
+    owner = _failure_owners(ctx, parent)
+    counts: Counter = Counter(_first_type(G, f, FAILURE_TYPE) for f in owner)
     out = []
     for s in ctx.roles["action"]:
         start, end = ctx.t(s, "startTime"), ctx.t(s, "endTime")
         parts, params = _participants_and_params(ctx, s)
         failures = []
         for f in G.all(s, "eventFailure"):
-            ftype = _first_type(G, f)
-            counts[ftype] += 1
+            if owner.get(f) is not s:
+                continue
+            ftype = _first_type(G, f, FAILURE_TYPE)
             handlers = catchers.get(f, [])
-            anc = list(ancestors(s))
+            anc = list(_chain(s, parent))
             nearest = next((a for a in anc if a in handlers), None)
             if nearest is None and handlers:
                 nearest = min(handlers, key=lambda h: ctx.t(h, "startTime") or 0.0)
@@ -291,6 +331,7 @@ def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
             failure = {
                 "id": _id(f),
                 "type": ftype,
+                "types": _failure_types(G, f, ftype),
                 "time": ctx.t(f, "startTime") if ctx.t(f, "startTime") is not None else end or start,
                 "handler": _id(nearest) if nearest is not None else None,
                 "handlers": [_id(h) for h in handlers],
@@ -315,6 +356,42 @@ def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
         out.append(action)
     out.sort(key=lambda a: (a["start"], a["id"]))
     return out, counts
+
+
+#: the type of a failure individual the log gives no rdf:type.
+FAILURE_TYPE = "CRAMFailure"
+
+
+def _chain(a, parent: dict):
+    """Ancestors of `a`, nearest first; stops at a repeat (a malformed log's subAction cycle)."""
+    seen = {a}
+    while a in parent and parent[a] not in seen:
+        a = parent[a]
+        seen.add(a)
+        yield a
+
+
+def _depth(a, parent: dict) -> int:
+    return sum(1 for _ in _chain(a, parent))
+
+
+def _failure_owners(ctx: _Ctx, parent: dict) -> dict[Any, Any]:
+    """Failure individual -> the one action that lists it.
+
+    CRAM may attach one failure to several actions (`eventFailure` on the action that
+    failed and on ancestors it propagated to). A failure is one individual, so it is
+    listed once — on the innermost (deepest) of those actions, then the earliest, then by
+    id — and counted once; every action naming it is still `failed`.
+    """
+    naming: dict[Any, list] = defaultdict(list)
+    for s in ctx.roles["action"]:
+        for f in ctx.G.all(s, "eventFailure"):
+            naming[f].append(s)
+
+    def rank(a):
+        return (-_depth(a, parent), ctx.t(a, "startTime") or 0.0, _id(a))
+
+    return {f: min(acts, key=rank) for f, acts in naming.items()}
 
 
 def _opt_str(v) -> str | None:

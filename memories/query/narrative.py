@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from memories.store.base import Store
-from ontology.loader import subclasses
+from ontology.loader import is_a, subclasses
 from parsers.allen import holds_during, occurs_during
 
 #: what a user asks for -> the store kinds that hold it (asserted first, then derived).
@@ -58,11 +58,28 @@ def interval(item: dict[str, Any]) -> tuple[float, float | None]:
 
 
 def matches_object(item: dict[str, Any], wanted: str, objects: dict[str, dict[str, Any]]) -> bool:
+    """`wanted` is one of the item's object ids, or a class one of its objects is an instance of.
+
+    Class tests go through `ontology.loader.is_a`, so an object typed with a name the TBox
+    does not define is judged by its head noun (`DrinkingMug` matches `object=Cup`) and the
+    v1 flags count (`supporting_surface` matches `object=SupportingSurface`).
+    """
     ids = object_ids(item)
     if wanted in ids:
         return True
-    classes = type_closure(wanted)
-    return any(objects.get(i, {}).get("type") in classes for i in ids)
+    return any(_object_is_a(objects.get(i, {}), wanted) for i in ids)
+
+
+#: v1 object flags and the class each asserts (as in `parsers.force.kinds`).
+FLAG_CLASSES: dict[str, str] = {"supporting_surface": "SupportingSurface", "container": "Container"}
+
+
+def _object_is_a(obj: dict[str, Any], cls: str) -> bool:
+    if not obj:
+        return False
+    if any(obj.get(flag) and is_a(flagged, cls) for flag, flagged in FLAG_CLASSES.items()):
+        return True
+    return is_a(obj.get("type"), cls)
 
 
 def row(kind: str, item: dict[str, Any], objects: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -107,13 +124,20 @@ def select(store: Store, memory_id: str, what: str, sel: Selection = Selection()
     return rows
 
 
+def failure_is_a(failure: dict[str, Any], type_name: str) -> bool:
+    """Whether a failure is of class `type_name`: its type, or any of the `types` the log
+    gave it (a failure typed `ObjectNotFound` and `CRAMFailure` matches both), subclasses
+    included when the TBox knows the class."""
+    names = [failure["type"], *(failure.get("types") or ())]
+    return any(is_a(n, type_name) for n in names)
+
+
 def failures(store: Store, memory_id: str, type_name: str | None = None) -> list[dict[str, Any]]:
     """Every failure of the memory's actions: {id, type, action, action_type, time, handler}."""
-    types = type_closure(type_name) if type_name else None
     out = []
     for action in store.items(memory_id, "actions"):
         for f in action.get("failures") or []:
-            if types is None or f["type"] in types:
+            if type_name is None or failure_is_a(f, type_name):
                 out.append(
                     {
                         "id": f["id"],
