@@ -25,6 +25,10 @@ Time = Annotated[float, Field(allow_inf_nan=False, description="float seconds")]
 Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=4, max_length=4)]
 Id = Annotated[str, Field(min_length=1)]
+#: a memory id is a URL path segment (`/memories/{id}`): no `/`, no control characters.
+MemoryId = Annotated[
+    str, Field(min_length=1, pattern=r"^[^/\u0000-\u001F\u007F]+$", description="no `/`, no control characters")
+]
 
 
 class _Item(BaseModel):
@@ -33,7 +37,7 @@ class _Item(BaseModel):
 
 class MemoryHeader(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    id: Id | None = Field(None, description="assigned if absent")
+    id: MemoryId | None = Field(None, description="assigned if absent")
     name: str
     agent: str | None = None
     environment: str | None = None

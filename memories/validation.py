@@ -16,12 +16,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from memories.model import GeometryTrack, Memory, PoseSegment
 from memories.schema import FORMAT_V1, MemoryDocument
 
 QUATERNION_TOLERANCE = 1e-6
+#: deepest nesting of JSON arrays/objects accepted; deeper input would exhaust the recursion of
+#: the JSON decoder, pydantic and the store encoders (a 500 instead of a problem+json 4xx).
+MAX_DEPTH = 64
+#: integers must fit in 64 bits: BSON (the MongoDB backend) cannot store wider ones.
+INT64 = (-(2**63), 2**63 - 1)
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,8 @@ def loads(body: bytes | str) -> Any:
         raise InvalidMemory([Problem("", "the request body is empty")], "Empty body")
     try:
         return json.loads(body)
+    except RecursionError as exc:
+        raise InvalidMemory([Problem("", f"nested deeper than {MAX_DEPTH} levels")], "Invalid JSON") from exc
     except (ValueError, UnicodeDecodeError) as exc:
         raise InvalidMemory([Problem("", f"not valid JSON: {exc}")], "Invalid JSON") from exc
 
@@ -65,6 +72,9 @@ def loads(body: bytes | str) -> Any:
 
 def _array(value: Any, where: str, width: int | None, problems: list[Problem]) -> np.ndarray | None:
     """A finite float64 array of shape (n,) or (n, width), or None with a problem added."""
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
+        problems.append(Problem(where, f"must hold real numbers, not dtype {value.dtype}"))
+        return None
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -250,22 +260,39 @@ def _check_intervals(doc: Mapping[str, Any], problems: list[Problem]) -> None:
                 problems.append(Problem(pointer("contacts", i, "intervals", j), "ends before it starts"))
 
 
-def _non_finite(value: Any, path: tuple[Any, ...]) -> Iterable[tuple[Any, ...]]:
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            yield path
-    elif isinstance(value, dict):
-        for k, v in value.items():
-            yield from _non_finite(v, (*path, k))
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            yield from _non_finite(v, (*path, i))
+def _number_problem(value: Any) -> str | None:
+    """Why a scalar cannot be stored faithfully by every backend (None: it can)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return "must be a finite number (no NaN or infinity)"
+    if isinstance(value, int) and not isinstance(value, bool) and not INT64[0] <= value <= INT64[1]:
+        return "integers must fit in 64 bits"
+    return None
 
 
-def _check_finite(doc: Mapping[str, Any], problems: list[Problem]) -> None:
-    """Free-form fields (meta, params, extra keys) must be finite too: JSON has no NaN."""
-    for path in _non_finite(dict(doc), ()):
-        problems.append(Problem(pointer(*path), "must be a finite number (no NaN or infinity)"))
+def _walk_problems(value: Any) -> Iterable[tuple[tuple[Any, ...], str]]:
+    """(path, message) for every bad number and for nesting deeper than `MAX_DEPTH`.
+
+    Iterative, so a deep document cannot exhaust the interpreter's recursion limit here."""
+    stack: list[tuple[tuple[Any, ...], Any]] = [((), value)]
+    while stack:
+        path, node = stack.pop()
+        if isinstance(node, dict | list):
+            if len(path) >= MAX_DEPTH:
+                yield path, f"nested deeper than {MAX_DEPTH} levels"
+                continue
+            children = node.items() if isinstance(node, dict) else enumerate(node)
+            stack.extend(((*path, k), v) for k, v in children)
+        else:
+            message = _number_problem(node)
+            if message:
+                yield path, message
+
+
+def _check_numbers(doc: Mapping[str, Any]) -> list[Problem]:
+    """Free-form fields (meta, params, extra keys) must be storable numbers, as shallow as any
+    backend can encode; checked before pydantic, which has recursion limits of its own."""
+    found = sorted(_walk_problems(dict(doc)), key=lambda pm: [str(p) for p in pm[0]])
+    return [Problem(pointer(*path), message) for path, message in found]
 
 
 def _check_object_boxes(doc: Mapping[str, Any], problems: list[Problem]) -> None:
@@ -308,6 +335,22 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
     return [Problem(pointer(*e["loc"]), e["msg"]) for e in err.errors()]
 
 
+def _restore_null_extras(model: BaseModel, dumped: dict[str, Any]) -> None:
+    """Put back extra keys whose value is null: `exclude_none` is meant for the optional fields
+    of v1, not for user keys, which must survive upload -> export unchanged."""
+    for key, value in (model.model_extra or {}).items():
+        if value is None:
+            dumped[key] = None
+    for name in type(model).model_fields:
+        value = getattr(model, name)
+        if isinstance(value, BaseModel) and isinstance(dumped.get(name), dict):
+            _restore_null_extras(value, dumped[name])
+        elif isinstance(value, list) and isinstance(dumped.get(name), list):
+            for sub, out in zip(value, dumped[name], strict=False):
+                if isinstance(sub, BaseModel) and isinstance(out, dict):
+                    _restore_null_extras(sub, out)
+
+
 def _strip_arrays(entries: list[Any], keys: tuple[str, ...]) -> list[Any]:
     return [{k: v for k, v in e.items() if k not in keys} if isinstance(e, dict) else e for e in entries]
 
@@ -327,13 +370,16 @@ def parse_memory(raw: Any, arrays: Mapping[str, np.ndarray] | None = None) -> Me
         light["poses"] = _strip_arrays(poses, ("t", "position", "orientation"))
     if isinstance(geometry, list):
         light["geometry"] = _strip_arrays(geometry, ("t", "aabb_min", "aabb_max", "centroid"))
+    early = _check_numbers(light)
+    if early:
+        raise InvalidMemory(early)
     try:
         model = MemoryDocument.model_validate(light)
     except ValidationError as err:
         raise InvalidMemory(_pydantic_problems(err)) from err
     doc = model.model_dump(mode="json", exclude_none=True)
+    _restore_null_extras(model, doc)
     problems: list[Problem] = []
-    _check_finite({k: v for k, v in light.items() if k not in ("poses", "geometry")}, problems)
     _check_object_boxes(doc, problems)
     _check_unique_ids(doc, problems)
     _check_references(doc, problems)

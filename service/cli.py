@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.progress import track
-from rich.table import Table
+from rich.table import Column, Table
 
 from memories.validation import InvalidMemory, loads, parse_memory
 
@@ -122,7 +122,10 @@ def list_memories(store: StoreOpt = None) -> None:
     from memories.store.base import MemoryFilter
 
     heads, total = _store(store).list_headers(MemoryFilter(), 0, 10**6)
-    table = Table("id", "name", "agent", "environment", "start", "end", "actions", "failures")
+    width = max([len(h["id"]) for h in heads] + [2])
+    table = Table("name", "agent", "environment", "start", "end", "actions", "failures")
+    # the id is what `export ID` takes: never truncate or wrap it, however narrow the terminal
+    table.columns.insert(0, Column("id", no_wrap=True, min_width=width, overflow="ignore"))
     for h in heads:
         c = h["counts"]
         table.add_row(
@@ -135,22 +138,48 @@ def list_memories(store: StoreOpt = None) -> None:
             str(c.get("actions", 0)),
             str(c.get("failures", 0)),
         )
-    Console().print(table)
+    # piped output (scripts, CI logs) has no terminal width; rich would squash it to 80 columns
+    Console(width=None if sys.stdout.isatty() else 200).print(table)
     console.print(f"{total} memories")
 
 
+def _parse_offline(path: Path):
+    """Validate a file without storing it: v1 JSON, or a KnowRob log / mongodump through its
+    importer, so `validate` accepts exactly what `load` accepts."""
+    fmt = _format_for(path)
+    if fmt == "knowrob-mongodump":
+        from memories.importers.knowrob_mongodump import import_directory
+
+        return parse_memory(*import_directory(path))
+    if fmt is not None:
+        from memories.importers import import_files
+
+        return parse_memory(*import_files(fmt, {path.name: path.read_bytes()}))
+    return parse_memory(loads(path.read_bytes()))
+
+
 @app.command()
-def validate(file: Path) -> None:
-    """Check a v1 JSON file offline; prints each problem with its JSON pointer."""
+def validate(
+    file: Path,
+    store: Annotated[
+        str | None, typer.Option("--store", help="also say whether the memory's id is stored there already")
+    ] = None,
+) -> None:
+    """Check a file offline; prints each problem with its JSON pointer. Nothing is stored."""
+    if not file.exists():
+        typer.echo(f"{file}: no such file or directory", err=True)
+        raise typer.Exit(2)
     try:
-        memory = parse_memory(loads(file.read_bytes()))
+        memory = _parse_offline(file)
     except InvalidMemory as exc:
         for p in exc.problems:
             typer.echo(f"{file}: {p.pointer or '/'}: {p.message}")
         raise typer.Exit(1) from None
-    typer.echo(
-        f"{file}: valid ({sum(len(memory.items(k)) for k in memory.doc if isinstance(memory.doc[k], list))} items)"
-    )
+    items = sum(len(memory.items(k)) for k in memory.doc if isinstance(memory.doc[k], list))
+    typer.echo(f"{file}: valid ({items} items)")
+    if store is not None:
+        stored = _store(store).has_memory(memory.id)
+        typer.echo(f"{file}: memory {memory.id!r} {'is stored already (load --replace)' if stored else 'is new'}")
 
 
 if __name__ == "__main__":

@@ -74,4 +74,5 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return problem_response(exc.status_code, str(exc.detail))
+        detail = str(exc.detail)  # e.g. a multipart body without a boundary: the body as a whole
+        return problem_response(exc.status_code, detail, errors=[{"pointer": "", "detail": detail}])

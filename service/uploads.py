@@ -4,17 +4,23 @@ from __future__ import annotations
 
 import io
 import zipfile
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 from fastapi import Request
+from starlette.concurrency import run_in_threadpool
 
 from memories.validation import InvalidMemory, Problem, loads
 
+DEFAULT_MAX_PART = 256 * 1024 * 1024
 
-def _npz(data: bytes, name: str) -> dict[str, np.ndarray]:
+
+def _npz(data: bytes | BinaryIO, name: str) -> dict[str, np.ndarray]:
+    """Arrays of an `.npz` part; a file is read in place (no second in-memory copy of a part
+    that may be gigabytes)."""
+    source = io.BytesIO(data) if isinstance(data, bytes | bytearray) else data
     try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+        with np.load(source, allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
     except (ValueError, OSError, zipfile.BadZipFile) as exc:
         raise InvalidMemory(
@@ -22,9 +28,16 @@ def _npz(data: bytes, name: str) -> dict[str, np.ndarray]:
         ) from exc
 
 
+def _max_part_size(request: Request) -> int:
+    """A part may be as large as the whole body may be (`ROBOMEMORY_MAX_BODY`), not a fixed
+    256 MiB: a raised limit must admit one big `.npz` part (36M samples are about 2 GB)."""
+    settings = getattr(request.app.state, "settings", None)
+    return int(getattr(settings, "max_body", DEFAULT_MAX_PART))
+
+
 async def multipart_files(request: Request) -> dict[str, bytes]:
     """All parts of a multipart body as name/filename -> bytes."""
-    form = await request.form(max_part_size=256 * 1024 * 1024)
+    form = await request.form(max_part_size=_max_part_size(request))
     files: dict[str, bytes] = {}
     for key, value in form.multi_items():
         if hasattr(value, "read"):
@@ -39,19 +52,22 @@ async def read_memory_upload(request: Request) -> tuple[Any, dict[str, np.ndarra
     """(decoded v1 document, arrays) from a JSON or multipart upload."""
     ctype = request.headers.get("content-type", "")
     if ctype.startswith("multipart/form-data"):
-        form = await request.form(max_part_size=256 * 1024 * 1024)
+        form = await request.form(max_part_size=_max_part_size(request))
         doc_bytes: bytes | None = None
         arrays: dict[str, np.ndarray] = {}
         for key, value in form.multi_items():
-            data = await value.read() if hasattr(value, "read") else value.encode()
             fname = getattr(value, "filename", None) or ""
             if fname.endswith(".npz") or key.endswith(".npz") or key in ("arrays", "npz"):
-                arrays.update(_npz(data, fname or key))
+                if hasattr(value, "file"):
+                    value.file.seek(0)
+                    arrays.update(await run_in_threadpool(_npz, value.file, fname or key))
+                else:
+                    arrays.update(_npz(value.encode(), key))
             elif key == "memory" or fname.endswith(".json"):
-                doc_bytes = data
+                doc_bytes = await value.read() if hasattr(value, "read") else value.encode()
         if doc_bytes is None:
             raise InvalidMemory(
                 [Problem("", "multipart upload needs a `memory` part holding the v1 JSON")], "Missing memory part"
             )
-        return loads(doc_bytes), arrays
-    return loads(await request.body()), {}
+        return await run_in_threadpool(loads, doc_bytes), arrays
+    return await run_in_threadpool(loads, await request.body()), {}

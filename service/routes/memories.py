@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 from typing import Annotated, Any, Literal
+from urllib.parse import quote
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from memories.export import to_v1
 from memories.importers import IMPORTERS, UnknownFormat
@@ -21,6 +23,12 @@ router = APIRouter(tags=["memories"])
 SUMMARY_KEYS = ("id", "name", "agent", "environment", "start", "end", "time_origin", "meta", "counts", "stored_at")
 
 
+def created(memory_id: str) -> JSONResponse:
+    """201 with a Location header; ids may be any unicode, but header values must be ASCII."""
+    location = f"/memories/{quote(memory_id, safe='')}"
+    return JSONResponse({"id": memory_id}, status_code=201, headers={"Location": location})
+
+
 def summary(head: dict[str, Any]) -> dict[str, Any]:
     return {k: head.get(k) for k in SUMMARY_KEYS}
 
@@ -28,8 +36,10 @@ def summary(head: dict[str, Any]) -> dict[str, Any]:
 @router.post("/memories", status_code=201, summary="Upload a v1 memory (JSON, or multipart with .npz parts)")
 async def upload(request: Request, store: StoreDep, replace: bool = False) -> JSONResponse:
     doc, arrays = await read_memory_upload(request)
-    memory_id = pipeline.ingest_document(store, doc, arrays, replace=replace)
-    return JSONResponse({"id": memory_id}, status_code=201, headers={"Location": f"/memories/{memory_id}"})
+    # validation, derivation and the store write take seconds for big uploads: off the event
+    # loop, so /health and readers keep answering meanwhile
+    memory_id = await run_in_threadpool(pipeline.ingest_document, store, doc, arrays, replace=replace)
+    return created(memory_id)
 
 
 @router.post("/memories/import", status_code=201, summary="Import a legacy KnowRob/openEASE log")
@@ -46,7 +56,7 @@ async def import_memory(
     if not any(files.values()):
         raise Problem(400, "Empty body", "nothing to import", errors=[{"pointer": "", "detail": "empty body"}])
     try:
-        memory_id = pipeline.ingest_import(store, format, files, replace=replace)
+        memory_id = await run_in_threadpool(pipeline.ingest_import, store, format, files, replace=replace)
     except UnknownFormat:
         raise Problem(
             400,
@@ -54,7 +64,7 @@ async def import_memory(
             f"format must be one of {sorted(IMPORTERS)}",
             errors=[{"pointer": "", "detail": f"unknown format {format!r}"}],
         ) from None
-    return JSONResponse({"id": memory_id}, status_code=201, headers={"Location": f"/memories/{memory_id}"})
+    return created(memory_id)
 
 
 @router.get("/memories", summary="List memories (paged, filterable)")
