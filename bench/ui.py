@@ -5,8 +5,10 @@
 Synthetic memories (100 actions each, a two-level hierarchy, ~10 % failed with one of eight
 failure types, a few reasoning tasks) are written straight into a temporary SQLite store — the
 parsers are not what is measured — and the real app is served by uvicorn on a loopback port.
-Measured: wall time from navigation to the page's "ready" mark (data fetched, table rendered)
-for the error matrix over every memory and for the memories list showing all of them. The
+Measured: wall time from navigation to the page's "ready" mark (data fetched, table or chart
+rendered) for the error matrix over every memory (rows by type and by task), the reasoning
+matrix, the summary donuts (Plotly parsed cold, as in a fresh browser profile) and the memories
+list showing all of them. The
 baseline, in the same process and browser, is the same page over 10 memories (1,000 actions).
 Median of several loads (one with --quick). The last line is `key=value` figures.
 """
@@ -46,6 +48,7 @@ FAILURE_TYPES = (
     "ObjectLost",
     "Timeout",
 )
+GOALS = ("PICKED", "PUT", "IN-HAND", "SEEN", "OPENED")
 MEMORIES, ACTIONS_PER_MEMORY, BASELINE_MEMORIES = 100, 100, 10
 
 
@@ -56,7 +59,10 @@ def synthetic(memory_id: str, n_actions: int, rng: random.Random) -> dict[str, A
     for i in range(n_actions):
         if i % 10 == 0:
             parent = f"task{i}"
-            actions.append({"id": parent, "type": "Transporting", "start": t, "end": t + 10.0, "status": "succeeded"})
+            goal = f"(OBJECT-{GOALS[(i // 10) % len(GOALS)]} ?OBJ)"
+            actions.append(
+                {"id": parent, "type": "Transporting", "start": t, "end": t + 10.0, "status": "succeeded", "goal": goal}
+            )
             continue
         fails = rng.random() < 0.1
         action = {"id": f"a{i}", "type": rng.choice(ACTION_TYPES), "start": t, "end": t + 0.9, "parent": parent}
@@ -149,6 +155,11 @@ def main() -> None:
                     "errors_baseline_s": median_time(
                         browser, f"{base}/ui/errors?memory={few}", "#matrix tbody tr", repeats
                     ),
+                    "errors_by_task_all_s": median_time(
+                        browser, f"{base}/ui/errors?rows=task", "#matrix tbody tr", repeats
+                    ),
+                    "reasoning_all_s": median_time(browser, f"{base}/ui/reasoning", "#matrix tbody tr", repeats),
+                    "summary_all_s": median_time(browser, f"{base}/ui/summary", "#pie-counts .main-svg", repeats),
                     "list_all_s": median_time(browser, f"{base}/ui/memories?limit=100", "#memories tbody tr", repeats),
                     "list_baseline_s": median_time(
                         browser, f"{base}/ui/memories?limit=10", "#memories tbody tr", repeats
@@ -167,7 +178,9 @@ def main() -> None:
     print(f"memories list, 10 rows (baseline): {figures['list_baseline_s']:.3f} s")
     ratio_errors = figures["errors_all_s"] / figures["errors_baseline_s"]
     ratio_list = figures["list_all_s"] / figures["list_baseline_s"]
-    worst = max(figures["errors_all_s"], figures["list_all_s"])
+    print(f"error matrix by task, reasoning matrix, summary donuts over all: {figures['errors_by_task_all_s']:.3f} s, "
+          f"{figures['reasoning_all_s']:.3f} s, {figures['summary_all_s']:.3f} s")
+    worst = max(v for k, v in figures.items() if k.endswith("_all_s"))
     print(
         " ".join(f"{k}={v:.3f}" for k, v in figures.items())
         + f" ratio_errors_vs_baseline={ratio_errors:.2f} ratio_list_vs_baseline={ratio_list:.2f}"

@@ -9,6 +9,11 @@ Definitions (the service documents them under `GET /analytics/*`):
   failure types, a cell counts the failures of that type raised by actions of that type. Every
   failure belongs to exactly one action (v1 nests failures in their action), so a column total
   is the number of failures of that type.
+* **Rows by task** (`rows="task"`, both matrices) — instead of the action's type, the row is its
+  *task context*: the `goal` of the nearest action, itself or an ancestor, that states one (CRAM's
+  `goalContext`, e.g. `(OBJECT-PICKED ?OBJ)`: generic CRAM types such as WithFailureHandling or
+  PerformOnProcessModule then group by what the robot was trying to achieve), else the action's
+  own `task` (`taskContext`), else `(no task)`. Column totals are the same either way.
 * **Action × reasoning task** — a reasoning task counts once, for one action type:
   1. the type of the action its `action` field links to, when that action is in the memory;
   2. otherwise the innermost action *running at the task's start* (closed interval, an open end
@@ -91,10 +96,45 @@ class Matrix:
 
 
 # ----------------------------------------------------------------------------- errors
+NO_TASK = "(no task)"
+ROW_KEYS = {"type": "action_type", "task": "task_context"}
+
+
+def task_contexts(actions: Sequence[dict[str, Any]]) -> dict[str, str]:
+    """Each action's task context (module docstring): nearest stated goal, else own task."""
+    by_id = {a["id"]: a for a in actions if a.get("id")}
+    goal: dict[str, str | None] = {}
+    for aid in by_id:
+        chain, node = [], aid
+        while node in by_id and node not in goal and node not in chain:
+            if by_id[node].get("goal"):
+                goal[node] = str(by_id[node]["goal"])
+                break
+            chain.append(node)
+            node = by_id[node].get("parent")
+        found = goal.get(node)
+        for n in chain:
+            goal[n] = found
+    return {aid: goal[aid] or (str(a["task"]) if a.get("task") else NO_TASK) for aid, a in by_id.items()}
+
+
+def has_task_context(actions: Items) -> bool:
+    """Does any action carry a task or goal (else rows by task would all be `(no task)`)?"""
+    return any(a.get("task") or a.get("goal") for items in actions.values() for a in items)
+
+
+def row_key(rows: str) -> str:
+    """The row field of a matrix row dict for `rows` = "type" | "task"."""
+    if rows not in ROW_KEYS:
+        raise ValueError(f"rows must be one of {sorted(ROW_KEYS)}, not {rows!r}")
+    return ROW_KEYS[rows]
+
+
 def failure_rows(actions: Items) -> list[dict[str, Any]]:
     """Every failure with its action, one flat row each, ordered by memory then time."""
     out = []
     for mid, items in actions.items():
+        context = task_contexts(items)
         for a in items:
             for f in a.get("failures") or ():
                 out.append(
@@ -102,6 +142,7 @@ def failure_rows(actions: Items) -> list[dict[str, Any]]:
                         "memory": mid,
                         "action": a.get("id"),
                         "action_type": a.get("type"),
+                        "task_context": context.get(a.get("id"), NO_TASK),
                         "failure": f.get("id"),
                         "failure_type": f.get("type"),
                         "time": f.get("time"),
@@ -113,18 +154,25 @@ def failure_rows(actions: Items) -> list[dict[str, Any]]:
     return out
 
 
-def error_matrix(actions: Items) -> Matrix:
-    """Action type × failure type counts (Fig. 2)."""
-    return Matrix.from_pairs(Counter((r["action_type"], r["failure_type"]) for r in failure_rows(actions)))
+def error_matrix(actions: Items, rows: str = "type") -> Matrix:
+    """Action type (or task context) × failure type counts (Fig. 2)."""
+    key = row_key(rows)
+    return Matrix.from_pairs(Counter((r[key], r["failure_type"]) for r in failure_rows(actions)))
 
 
-def failures_in_cell(actions: Items, action_type: str | None = None, failure_type: str | None = None) -> list[dict]:
-    """The failures behind one matrix cell (either label may be None = the whole row/column)."""
+def failures_in_cell(
+    actions: Items,
+    action_type: str | None = None,
+    failure_type: str | None = None,
+    task_context: str | None = None,
+) -> list[dict]:
+    """The failures behind one matrix cell (a label None = the whole row/column)."""
     return [
         r
         for r in failure_rows(actions)
         if (action_type is None or r["action_type"] == action_type)
         and (failure_type is None or r["failure_type"] == failure_type)
+        and (task_context is None or r["task_context"] == task_context)
     ]
 
 
@@ -229,6 +277,7 @@ def reasoning_rows(actions: Items, reasoning: Items, spans: Mapping[str, Interva
         acts = [a for a in actions.get(mid, ()) if a.get("start") is not None]
         by_id = {a["id"]: a for a in acts if a.get("id")}
         depth = depths(acts)
+        context = task_contexts(acts)
         clip = spans.get(mid, (float("-inf"), float("inf")))
         for task in tasks:
             action, rule = attribute_task(task, by_id, acts, depth, clip)
@@ -241,19 +290,24 @@ def reasoning_rows(actions: Items, reasoning: Items, spans: Mapping[str, Interva
                     "end": task.get("end"),
                     "action": action.get("id") if action else None,
                     "action_type": action.get("type") if action else None,
+                    "task_context": context.get(action.get("id"), NO_TASK) if action else None,
                     "rule": rule,
                 }
             )
     return out
 
 
-def reasoning_matrix(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> dict[str, Any]:
-    """Action type × reasoning-task type counts (Fig. 3), plus tasks no action covers."""
-    rows = reasoning_rows(actions, reasoning, spans)
-    pairs = Counter((r["action_type"], r["task_type"]) for r in rows if r["action"] is not None)
-    unattributed = Counter(r["task_type"] for r in rows if r["action"] is None)
+def reasoning_matrix(
+    actions: Items, reasoning: Items, spans: Mapping[str, Interval], rows: str = "type"
+) -> dict[str, Any]:
+    """Action type (or task context) × reasoning-task type counts (Fig. 3), plus tasks no action covers."""
+    key = row_key(rows)
+    found = reasoning_rows(actions, reasoning, spans)
+    pairs = Counter((r[key], r["task_type"]) for r in found if r["action"] is not None)
+    unattributed = Counter(r["task_type"] for r in found if r["action"] is None)
     out = Matrix.from_pairs(pairs).as_dict()
     out["unattributed"] = dict(sorted(unattributed.items()))
+    out["n_tasks"] = len(found)
     return out
 
 
@@ -263,14 +317,16 @@ def tasks_in_cell(
     spans: Mapping[str, Interval],
     action_type: str | None = None,
     task_type: str | None = None,
+    task_context: str | None = None,
 ) -> list[dict[str, Any]]:
-    """The reasoning tasks behind one cell (either label None = the whole row/column)."""
+    """The reasoning tasks behind one cell (a label None = the whole row/column)."""
     return [
         r
         for r in reasoning_rows(actions, reasoning, spans)
         if r["action"] is not None
         and (action_type is None or r["action_type"] == action_type)
         and (task_type is None or r["task_type"] == task_type)
+        and (task_context is None or r["task_context"] == task_context)
     ]
 
 

@@ -179,3 +179,64 @@ def test_ui_memory_page_static_files_and_plotly_from_its_package(client: TestCli
     assert client.get("/ui/static/%2E%2E/routes/ui.py").status_code == 404
     assert client.get("/ui/static/nothere.js").status_code == 404
     assert client.get("/ui/", follow_redirects=False).headers["location"] == "/ui/memories"
+
+
+# ----------------------------------------------------------------------------- rows by task context
+CRAMISH = {
+    "m": [
+        {"id": "top", "type": "CRAMAction", "start": 0.0, "end": 10.0, "task": "DEMO"},
+        {"id": "ach", "type": "CRAMAchieve", "start": 1.0, "end": 9.0, "parent": "top", "task": "GOAL-ACHIEVE",
+         "goal": "(OBJECT-PICKED ?OBJ)"},
+        {"id": "wfh", "type": "WithFailureHandling", "start": 1.0, "end": 5.0, "parent": "ach",
+         "task": "WITH-FAILURE-HANDLING", "failures": [{"id": "f1", "type": "ManipulationPoseUnreachable", "time": 4}]},
+        {"id": "pm", "type": "PerformOnProcessModule", "start": 2.0, "end": 3.0, "parent": "wfh",
+         "task": "GOAL-PERFORM-ON-PROCESS-MODULE", "failures": [{"id": "f2", "type": "ObjectNotFound", "time": 3}]},
+        {"id": "nav", "type": "PerformOnProcessModule", "start": 9.5, "end": 9.8, "parent": "top",
+         "task": "GOAL-PERFORM-ON-PROCESS-MODULE", "failures": [{"id": "f3", "type": "ObjectNotFound", "time": 9.6}]},
+    ],
+    "plain": [act("g", "Grasping", 0.0, 1.0, failures=("Collision",))],
+}
+
+
+def test_task_context_is_the_nearest_goal_else_the_own_task():
+    ctx = analytics.task_contexts(CRAMISH["m"])
+    assert ctx["pm"] == ctx["wfh"] == ctx["ach"] == "(OBJECT-PICKED ?OBJ)"
+    assert ctx["nav"] == "GOAL-PERFORM-ON-PROCESS-MODULE" and ctx["top"] == "DEMO"
+    assert analytics.task_contexts(CRAMISH["plain"]) == {"g": analytics.NO_TASK}
+    cyc = [{"id": "a", "parent": "b"}, {"id": "b", "parent": "a", "task": "T"}]
+    assert analytics.task_contexts(cyc) == {"a": analytics.NO_TASK, "b": "T"}
+
+
+def test_error_matrix_rows_by_task_keeps_the_column_totals():
+    by_type = analytics.error_matrix(CRAMISH).as_dict()
+    by_task = analytics.error_matrix(CRAMISH, rows="task").as_dict()
+    assert by_task["rows"] == ["(OBJECT-PICKED ?OBJ)", "(no task)", "GOAL-PERFORM-ON-PROCESS-MODULE"]
+    assert by_task["cols"] == ["ObjectNotFound", "Collision", "ManipulationPoseUnreachable"]
+    assert by_task["counts"][0] == [1, 0, 1]
+    assert dict(zip(by_task["cols"], by_task["col_totals"], strict=True)) == dict(
+        zip(by_type["cols"], by_type["col_totals"], strict=True)
+    )
+    cell = analytics.failures_in_cell(CRAMISH, None, "ObjectNotFound", "(OBJECT-PICKED ?OBJ)")
+    assert [r["failure"] for r in cell] == ["f2"] and cell[0]["task_context"] == "(OBJECT-PICKED ?OBJ)"
+    assert analytics.has_task_context(CRAMISH) and not analytics.has_task_context({"x": CRAMISH["plain"]})
+    with pytest.raises(ValueError):
+        analytics.error_matrix(CRAMISH, rows="goal")
+
+
+def test_reasoning_matrix_counts_recorded_tasks_and_rows_by_task():
+    tasks = {"m": [{"id": "r", "type": "Q", "start": 2.5, "end": 2.6}], "plain": []}
+    m = analytics.reasoning_matrix(CRAMISH, tasks, {"m": (0.0, 10.0), "plain": (0.0, 1.0)}, rows="task")
+    assert m["rows"] == ["(OBJECT-PICKED ?OBJ)"] and m["n_tasks"] == 1
+    assert analytics.reasoning_matrix(CRAMISH, {"m": []}, {"m": (0.0, 10.0)})["n_tasks"] == 0
+
+
+def test_rows_parameter_on_the_endpoints(client: TestClient):
+    m = client.get("/analytics/errors?rows=task").json()
+    assert m["rows_by"] == "task" and m["rows"] == ["(no task)"] and m["has_task_context"] is False
+    assert m["n_actions"] == 6 and m["col_totals"] == client.get("/analytics/errors").json()["col_totals"]
+    assert client.get("/analytics/errors?rows=goal").status_code == 422
+    cell = client.get("/analytics/errors/cell?task_context=(no task)&failure_type=ObjectNotFound").json()
+    assert cell["total"] == 1 and cell["items"][0]["task_context"] == "(no task)"
+    r = client.get("/analytics/reasoning?rows=task").json()
+    assert r["n_tasks"] == 3 and r["rows_by"] == "task"
+    assert client.get("/analytics/reasoning/cell?task_context=(no task)").json()["total"] == 3

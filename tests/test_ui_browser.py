@@ -3,7 +3,8 @@
 Every page is loaded at desktop and phone width and must finish without a console error, an
 uncaught exception, a failed request or an unexpected HTTP error; matrices are compared with the
 API and, for the shared CRAM log, with failure counts taken straight from the OWL file with rdflib.
-Screenshots go to tests/artifacts/ (git-ignored).
+Screenshots go to tests/artifacts/ (git-ignored). Pages run offline: any request not addressed to
+the loopback app is aborted and fails the test (`tests.browser.opened`).
 """
 
 from __future__ import annotations
@@ -12,12 +13,9 @@ import importlib.util
 import json
 import os
 import re
-import socket
 import threading
 import time
-from collections import Counter
 from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +26,22 @@ import pytest
 from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.config import Settings
-from tests.browser import CHROMIUM, launch
+from tests.browser import (
+    CHROMIUM,
+    DESKTOP,
+    PHONE,
+    READY,
+    api_matrix,
+    column_totals,
+    drop_file,
+    free_port,
+    launch,
+    opened,
+    owl_failure_counts,
+    rendered_matrix,
+    row_labels,
+    shot,
+)
 from tests.factories import memory_doc
 
 pytestmark = pytest.mark.browser
@@ -38,22 +51,12 @@ uvicorn = pytest.importorskip("uvicorn")
 ROOT = Path(__file__).resolve().parents[1]
 CRAM_LOG = ROOT.parent / "shared/data/knowrob_data/logs/robots/cram/pick-and-place/cram_log.owl"
 SAMPLES = ROOT / "memories" / "samples"
-ARTIFACTS = Path(__file__).parent / "artifacts"
-DESKTOP = {"width": 1280, "height": 800}
-PHONE = {"width": 390, "height": 844}
-READY = "main[data-ready]"
 
 if not CHROMIUM.exists():
     # `make test` installs Debian's chromium, so in CI a missing browser is a failed install step.
     if os.environ.get("CI"):
         pytest.fail(f"{CHROMIUM} not installed, though `make install` should have installed it", pytrace=False)
     pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)", allow_module_level=True)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 # ----------------------------------------------------------------------------- the live app
@@ -156,92 +159,6 @@ def require_sample(live: Live, memory_id: str) -> str:
     return memory_id
 
 
-# ----------------------------------------------------------------------------- a watched page
-@dataclass
-class Watch:
-    """Everything that went wrong while a page was open, except the responses it expects."""
-
-    allowed: tuple[tuple[str, int], ...]  # (url regex, status)
-    problems: list[str] = field(default_factory=list)
-
-    def expected(self, url: str, status: int | None = None) -> bool:
-        return any(re.search(rx, url) and (status is None or status == code) for rx, code in self.allowed)
-
-    def on_console(self, msg: Any) -> None:
-        if msg.type != "error":
-            return
-        url = (msg.location or {}).get("url", "")
-        if msg.text.startswith("Failed to load resource") and self.expected(url):
-            return
-        self.problems.append(f"console error: {msg.text} ({url})")
-
-    def on_response(self, response: Any) -> None:
-        if response.status >= 400 and not self.expected(response.url, response.status):
-            self.problems.append(f"HTTP {response.status} {response.request.method} {response.url}")
-
-
-@contextmanager
-def opened(browser: Any, url: str, viewport: dict[str, int] = DESKTOP, allowed=()) -> Iterator[tuple[Any, Watch]]:
-    """A fresh page at `url`, ready; on exit, fail on anything the watch collected."""
-    context = browser.new_context(viewport=viewport)
-    page = context.new_page()
-    page.set_default_timeout(20_000)
-    watch = Watch(tuple(allowed))
-    page.on("console", watch.on_console)
-    page.on("pageerror", lambda exc: watch.problems.append(f"page error: {exc}"))
-    page.on("requestfailed", lambda req: watch.problems.append(f"request failed: {req.url} {req.failure}"))
-    page.on("response", watch.on_response)
-    try:
-        page.goto(url)
-        page.wait_for_selector(READY, state="attached")
-        yield page, watch
-        page.wait_for_load_state("networkidle")
-        assert watch.problems == [], watch.problems
-    finally:
-        context.close()
-
-
-def shot(page: Any, name: str) -> None:
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
-
-
-def rendered_matrix(page: Any) -> dict[str, dict[str, int]]:
-    """{row label: {col label: count}} as the page shows it (non-zero cells)."""
-    cells = page.eval_on_selector_all(
-        "#matrix tbody button.cell[data-col]:not([data-col=''])",
-        "bs => bs.map(b => [b.dataset.row, b.dataset.col, Number(b.dataset.count), b.textContent])",
-    )
-    out: dict[str, dict[str, int]] = {}
-    for row, col, count, text in cells:
-        if count:
-            assert text.replace(",", "") == str(count)
-            out.setdefault(row, {})[col] = count
-    return out
-
-
-def api_matrix(m: dict[str, Any]) -> dict[str, dict[str, int]]:
-    out: dict[str, dict[str, int]] = {}
-    for i, row in enumerate(m["rows"]):
-        for j, col in enumerate(m["cols"]):
-            if m["counts"][i][j]:
-                out.setdefault(row, {})[col] = m["counts"][i][j]
-    return out
-
-
-def column_totals(page: Any) -> dict[str, int]:
-    return dict(
-        page.eval_on_selector_all(
-            "#matrix tfoot td[data-col-total]",
-            "ts => ts.map(t => [t.dataset.colTotal, Number(t.innerText.replace(/,/g, ''))])",
-        )
-    )
-
-
-def row_labels(page: Any) -> list[str]:
-    return page.eval_on_selector_all("#matrix tbody tr", "rs => rs.map(r => r.dataset.row)")
-
-
 # ----------------------------------------------------------------------------- every page, both widths
 PAGES = {
     "memories": "/ui/memories",
@@ -296,21 +213,6 @@ def test_error_matrix_matches_api_sorts_and_lists_a_cell(live: Live, browser: An
         assert page.locator("li#action-a2 .node.selected").count() == 1
         assert "ManipulationPoseUnreachable" in page.locator("#selected").inner_text()
         shot(page, "errors-link-to-action")
-
-
-def owl_failure_counts(path: Path) -> Counter[str]:
-    """Failures per type straight from the OWL: objects of knowrob:eventFailure, typed by their class."""
-    import rdflib
-
-    g = rdflib.Graph()
-    g.parse(path, format="xml")
-    knowrob = rdflib.Namespace("http://knowrob.org/kb/knowrob.owl#")
-    counts: Counter[str] = Counter()
-    for failure in set(g.objects(None, knowrob.eventFailure)):
-        types = [t for t in g.objects(failure, rdflib.RDF.type) if str(t).startswith(str(knowrob))]
-        assert len(types) == 1, (failure, types)
-        counts[str(types[0]).removeprefix(str(knowrob))] += 1
-    return counts
 
 
 def test_cram_error_matrix_column_totals_equal_owl_failure_counts(live: Live, browser: Any):
@@ -426,20 +328,6 @@ def test_memory_view_esec_of_an_action(live: Live, browser: Any):
 
 
 # ----------------------------------------------------------------------------- memories list, upload
-def drop_file(page: Any, name: str, text: str) -> None:
-    page.evaluate(
-        """([name, text]) => {
-            const dt = new DataTransfer();
-            dt.items.add(new File([text], name, { type: "application/json" }));
-            const drop = document.getElementById("drop");
-            for (const type of ["dragover", "drop"]) {
-                drop.dispatchEvent(new DragEvent(type, { dataTransfer: dt, bubbles: true, cancelable: true }));
-            }
-        }""",
-        [name, text],
-    )
-
-
 def test_memories_list_filters(live: Live, browser: Any):
     without = [m["id"] for m in live.get("/memories?has_failures=false")["items"]]
     with opened(browser, f"{live.base}/ui/memories") as (page, _):

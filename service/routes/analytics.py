@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query
 
@@ -22,6 +22,12 @@ MemoryParam = Annotated[
 ]
 
 
+RowsParam = Annotated[
+    Literal["type", "task"],
+    Query(description="rows by action type, or by task context (nearest stated goal, else the action's task)"),
+]
+
+
 def selected(store: Store, memory: list[str] | None) -> list[str]:
     """The memory ids a request names (404 problem for an unknown one), or all of them."""
     ids = [m.strip() for value in memory or () for m in value.split(",") if m.strip()]
@@ -32,36 +38,60 @@ def selected(store: Store, memory: list[str] | None) -> list[str]:
     return list(dict.fromkeys(ids))
 
 
-@router.get("/errors", summary="Action type × failure type co-occurrence counts")
-def errors(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
+def matrix_extras(actions: dict[str, list[dict]], ids: list[str], rows: str) -> dict[str, Any]:
+    """What a page needs beside the counts: the selection, the row mode, and how much data there was."""
+    return {
+        "memories": ids,
+        "rows_by": rows,
+        "has_task_context": analytics.has_task_context(actions),
+        "n_actions": sum(len(v) for v in actions.values()),
+    }
+
+
+@router.get("/errors", summary="Action type (or task) × failure type co-occurrence counts")
+def errors(store: StoreDep, memory: MemoryParam = None, rows: RowsParam = "type") -> dict[str, Any]:
     ids = selected(store, memory)
-    out = analytics.error_matrix(analytics.load_items(store, ids, "actions")).as_dict()
-    return {**out, "memories": ids}
+    actions = analytics.load_items(store, ids, "actions")
+    return {**analytics.error_matrix(actions, rows).as_dict(), **matrix_extras(actions, ids, rows)}
 
 
 @router.get("/errors/cell", summary="The failures behind one cell (or row/column) of the error matrix")
 def error_cell(
-    store: StoreDep, memory: MemoryParam = None, action_type: str | None = None, failure_type: str | None = None
+    store: StoreDep,
+    memory: MemoryParam = None,
+    action_type: str | None = None,
+    failure_type: str | None = None,
+    task_context: str | None = None,
 ) -> dict[str, Any]:
     ids = selected(store, memory)
-    rows = analytics.failures_in_cell(analytics.load_items(store, ids, "actions"), action_type, failure_type)
-    return {"action_type": action_type, "failure_type": failure_type, "items": rows, "total": len(rows)}
+    actions = analytics.load_items(store, ids, "actions")
+    rows = analytics.failures_in_cell(actions, action_type, failure_type, task_context)
+    return {
+        "action_type": action_type,
+        "failure_type": failure_type,
+        "task_context": task_context,
+        "items": rows,
+        "total": len(rows),
+    }
 
 
-@router.get("/reasoning", summary="Action type × reasoning-task type counts")
-def reasoning(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
+@router.get("/reasoning", summary="Action type (or task) × reasoning-task type counts")
+def reasoning(store: StoreDep, memory: MemoryParam = None, rows: RowsParam = "type") -> dict[str, Any]:
     ids = selected(store, memory)
+    actions = analytics.load_items(store, ids, "actions")
     out = analytics.reasoning_matrix(
-        analytics.load_items(store, ids, "actions"),
-        analytics.load_items(store, ids, "reasoning"),
-        analytics.memory_spans(store, ids),
+        actions, analytics.load_items(store, ids, "reasoning"), analytics.memory_spans(store, ids), rows
     )
-    return {**out, "memories": ids}
+    return {**out, **matrix_extras(actions, ids, rows)}
 
 
 @router.get("/reasoning/cell", summary="The reasoning tasks behind one cell (or row/column) of the matrix")
 def reasoning_cell(
-    store: StoreDep, memory: MemoryParam = None, action_type: str | None = None, task_type: str | None = None
+    store: StoreDep,
+    memory: MemoryParam = None,
+    action_type: str | None = None,
+    task_type: str | None = None,
+    task_context: str | None = None,
 ) -> dict[str, Any]:
     ids = selected(store, memory)
     rows = analytics.tasks_in_cell(
@@ -70,8 +100,15 @@ def reasoning_cell(
         analytics.memory_spans(store, ids),
         action_type,
         task_type,
+        task_context,
     )
-    return {"action_type": action_type, "task_type": task_type, "items": rows, "total": len(rows)}
+    return {
+        "action_type": action_type,
+        "task_type": task_type,
+        "task_context": task_context,
+        "items": rows,
+        "total": len(rows),
+    }
 
 
 @router.get("/summary", summary="Reasoning tasks vs actions: counts and time")

@@ -9,22 +9,26 @@
       url: "/analytics/errors",
       cell: "/analytics/errors/cell",
       colParam: "failure_type",
-      corner: "action type \\ failure type",
+      colCorner: "failure type",
       what: "failures",
-      empty: "No failures in the selected memories.",
     },
     reasoning: {
       url: "/analytics/reasoning",
       cell: "/analytics/reasoning/cell",
       colParam: "task_type",
-      corner: "action type \\ reasoning task",
+      colCorner: "reasoning task",
       what: "reasoning tasks",
-      empty: "No reasoning tasks attributed to actions in the selected memories.",
     },
   }[KIND];
+  /** rows=type: rows are action types; rows=task: the task context (nearest stated goal, else the task). */
+  const ROWS = {
+    type: { param: "action_type", corner: "action type", plural: "action types" },
+    task: { param: "task_context", corner: "task", plural: "tasks" },
+  };
 
   const ids = RM.memoryIds();
   const table = document.getElementById("matrix");
+  let rowsBy = new URLSearchParams(location.search).get("rows") === "task" ? "task" : "type";
   let data = null;
   let rowOrder = [];
   let colOrder = [];
@@ -62,10 +66,16 @@
     return { by, dir: current.dir === "desc" ? "asc" : "desc" };
   }
 
+  /** Blue by count; capped so the dark text keeps a contrast of at least 4.5:1 on every shade. */
   function shade(n, max) {
     if (!n) return "";
-    const a = 0.12 + 0.78 * (n / max);
-    return `background: rgba(0, 114, 178, ${a.toFixed(3)}); color: ${a > 0.5 ? "#fff" : "#1b1b1b"}`;
+    const a = 0.1 + 0.6 * (n / max);
+    return `background: rgba(0, 114, 178, ${a.toFixed(3)}); color: #1b1b1b`;
+  }
+
+  /** Long CamelCase / hyphenated labels may break into lines (zero-width spaces), never get cut. */
+  function breakable(label) {
+    return String(label).replace(/([a-z0-9])([A-Z])/g, "$1\u200b$2").replace(/([-_:])/g, "$1\u200b");
   }
 
   function header(axis, index, label, title) {
@@ -76,7 +86,7 @@
       type: "button", class: "hdr", "data-axis": axis, "data-index": index, "data-label": label,
       "data-dir": dir, title: `${label}: ${title}`,
       "aria-label": `${label}: ${title}${dir ? ` (${dir === "desc" ? "descending" : "ascending"})` : ""}`,
-    }, RM.el("span", { class: "lbl" }, label), RM.el("span", { class: "arrow", "aria-hidden": "true" }, dir === "desc" ? "▼" : dir === "asc" ? "▲" : ""));
+    }, RM.el("span", { class: "lbl" }, breakable(label)), RM.el("span", { class: "arrow", "aria-hidden": "true" }, dir === "desc" ? "▼" : dir === "asc" ? "▲" : ""));
   }
 
   function cell(count, row, col, max) {
@@ -87,13 +97,13 @@
       type: "button", class: `cell${count ? "" : " zero"}`, style: max ? shade(count, max) : null,
       "data-row": rowLabel, "data-col": colLabel, "data-count": count, disabled: count ? null : true,
       "aria-pressed": isPicked ? "true" : "false",
-      "aria-label": `${rowLabel || "all action types"} × ${colLabel || `all ${SPEC.what}`}: ${count}`,
+      "aria-label": `${rowLabel || `all ${ROWS[rowsBy].plural}`} × ${colLabel || `all ${SPEC.what}`}: ${count}`,
     }, count ? RM.fmtNum(count) : "·");
   }
 
   function render() {
     const max = Math.max(1, ...data.counts.flat());
-    const head = RM.el("tr", {}, RM.el("th", { scope: "col" }, RM.el("span", { class: "hint" }, SPEC.corner)),
+    const head = RM.el("tr", {}, RM.el("th", { scope: "col" }, RM.el("span", { class: "hint" }, `${ROWS[rowsBy].corner} \\ ${SPEC.colCorner}`)),
       colOrder.map((j) => RM.el("th", { scope: "col" }, header("col", j, data.cols[j], `sort rows by ${data.cols[j]}`))),
       RM.el("th", { scope: "col", class: "total" }, header("col", "total", "Total", "sort rows by total")));
     const body = rowOrder.map((i) => RM.el("tr", { "data-row": data.rows[i] },
@@ -106,6 +116,7 @@
       RM.el("td", { class: "total", "data-grand-total": data.total }, cell(data.total, null, null, 0)));
     table.replaceChildren(RM.el("thead", {}, head), RM.el("tbody", {}, body), RM.el("tfoot", {}, foot));
     table.hidden = false;
+    document.getElementById("order").hidden = false;
     document.querySelectorAll("[data-sort]").forEach((b) => {
       const [axis, by] = b.dataset.sort.split("-");
       const sort = axis === "rows" ? rowSort : colSort;
@@ -143,19 +154,21 @@
 
   function failureRow(r) {
     return RM.el("tr", {}, RM.el("td", {}, r.memory), RM.el("td", {}, actionLink(r.memory, r.action)),
-      RM.el("td", {}, r.action_type), RM.el("td", {}, r.failure), RM.el("td", {}, r.failure_type),
+      RM.el("td", {}, r.action_type), RM.el("td", { class: "nowrap" }, r.task_context || "–"), RM.el("td", {}, r.failure),
+      RM.el("td", {}, r.failure_type),
       RM.el("td", { class: "nowrap" }, RM.fmtTime(r.time)), RM.el("td", {}, r.handler || "–"));
   }
 
   function taskRow(r) {
     return RM.el("tr", {}, RM.el("td", {}, r.memory), RM.el("td", {}, r.task), RM.el("td", {}, r.task_type),
       RM.el("td", { class: "nowrap" }, RM.fmtTime(r.start)), RM.el("td", { class: "nowrap" }, RM.fmtTime(r.end)),
-      RM.el("td", {}, actionLink(r.memory, r.action)), RM.el("td", {}, r.action_type), RM.el("td", {}, r.rule));
+      RM.el("td", {}, actionLink(r.memory, r.action)), RM.el("td", {}, r.action_type),
+      RM.el("td", { class: "nowrap" }, r.task_context || "–"), RM.el("td", {}, r.rule));
   }
 
   const HEADS = {
-    errors: ["Memory", "Action", "Action type", "Failure", "Failure type", "Time", "Handler"],
-    reasoning: ["Memory", "Task", "Task type", "Start", "End", "Action", "Action type", "Counted by"],
+    errors: ["Memory", "Action", "Action type", "Task", "Failure", "Failure type", "Time", "Handler"],
+    reasoning: ["Memory", "Reasoning task", "Task type", "Start", "End", "Action", "Action type", "Task", "Counted by"],
   };
 
   async function showCell(row, col) {
@@ -165,9 +178,9 @@
     const title = document.getElementById("cell-title");
     const out = document.getElementById("cell-table");
     section.hidden = false;
-    title.textContent = `${row || "All action types"} × ${col || `all ${SPEC.what}`}`;
+    title.textContent = `${row || `All ${ROWS[rowsBy].plural}`} × ${col || `all ${SPEC.what}`}`;
     out.replaceChildren();
-    const params = { memory: ids.length ? ids.join(",") : null, action_type: row, [SPEC.colParam]: col };
+    const params = { memory: ids.length ? ids.join(",") : null, [ROWS[rowsBy].param]: row, [SPEC.colParam]: col };
     const r = await RM.fetchJSON(SPEC.cell + RM.query(params));
     if (!r.ok) { title.textContent += ` — could not load: ${RM.problemText(r.problem)}`; return; }
     title.textContent += ` — ${r.data.total} ${SPEC.what}`;
@@ -177,23 +190,75 @@
     section.scrollIntoView({ block: "nearest" });
   }
 
-  async function load() {
-    RM.selectionForm();
-    document.getElementById("scope").textContent = RM.scopeText(ids);
+  /** Why there is nothing to show, in the words of the data (none recorded vs none attributed). */
+  function emptyText(d, where) {
+    if (KIND === "errors") {
+      return `No failures recorded in ${where}: all ${RM.fmtNum(d.n_actions || 0)} actions ran without a failure.`;
+    }
+    if (!d.n_tasks) return `No reasoning tasks recorded in ${where} (${RM.fmtNum(d.n_actions || 0)} actions).`;
+    return `None of the ${RM.fmtNum(d.n_tasks)} reasoning tasks in ${where} ran during an action.`;
+  }
+
+  function unattributedText(d) {
+    const u = d.unattributed || {};
+    return Object.keys(u).length ? ` Not during any action: ${Object.entries(u).map(([k, v]) => `${k} ${v}`).join(", ")}.` : "";
+  }
+
+  function rowsToggle(d) {
+    document.querySelectorAll("[data-rows]").forEach((b) => {
+      b.setAttribute("aria-pressed", String(b.dataset.rows === rowsBy));
+      const unusable = b.dataset.rows === "task" && !d.has_task_context;
+      b.disabled = unusable;
+      b.title = unusable ? "no task or goal is recorded in these memories" : "";
+    });
+    document.getElementById("rows-by").hidden = false;
+  }
+
+  async function fetchMatrix() {
     RM.say("status", "Loading…");
-    const r = await RM.fetchJSON(SPEC.url + RM.query({ memory: ids.length ? ids.join(",") : null }));
+    delete main.dataset.ready;
+    table.hidden = true;
+    document.getElementById("cell").hidden = true;
+    picked = null;
+    const r = await RM.fetchJSON(SPEC.url + RM.query({ memory: ids.length ? ids.join(",") : null, rows: rowsBy === "task" ? "task" : null }));
     if (!r.ok) { RM.say("status", `Could not load the matrix: ${RM.problemText(r.problem)}`, "error"); done(); return; }
     data = r.data;
     rowOrder = data.rows.map((_, i) => i);
     colOrder = data.cols.map((_, j) => j);
-    const extra = data.unattributed && Object.keys(data.unattributed).length
-      ? ` Not during any action: ${Object.entries(data.unattributed).map(([k, v]) => `${k} ${v}`).join(", ")}.` : "";
-    if (!data.rows.length) { RM.say("status", SPEC.empty + extra, "warn"); done(); return; }
-    RM.say("status", `${RM.fmtNum(data.total)} ${SPEC.what}, ${data.rows.length} action types × ${data.cols.length} types, over ${ids.length ? RM.scopeText(ids) : `all ${(data.memories || []).length} memories`}.${extra}`);
-    table.addEventListener("click", onTableClick);
-    document.querySelector(".sortbar").addEventListener("click", onSortBar);
+    rowSort = { by: "total", dir: "desc" };
+    colSort = { by: "total", dir: "desc" };
+    const where = ids.length ? RM.scopeText(ids) : `all ${(data.memories || []).length} memories`;
+    main.dataset.total = data.total;
+    if (!data.rows.length) {
+      document.getElementById("order").hidden = true;
+      document.getElementById("rows-by").hidden = true;
+      RM.say("status", emptyText(data, where) + unattributedText(data), "warn");
+      done();
+      return;
+    }
+    rowsToggle(data);
+    RM.say("status", `${RM.fmtNum(data.total)} ${SPEC.what}, ${data.rows.length} ${ROWS[rowsBy].plural} × ${data.cols.length} types, over ${where}.${unattributedText(data)}`);
     render();
     done();
+  }
+
+  function onRowsBy(ev) {
+    const b = ev.target.closest("[data-rows]");
+    if (!b || b.disabled || b.dataset.rows === rowsBy) return;
+    rowsBy = b.dataset.rows;
+    const q = new URLSearchParams(location.search);
+    if (rowsBy === "task") q.set("rows", "task"); else q.delete("rows");
+    history.replaceState(null, "", `${location.pathname}${q.toString() ? `?${q}` : ""}`);
+    fetchMatrix();
+  }
+
+  function load() {
+    RM.selectionForm();
+    document.getElementById("scope").textContent = RM.scopeText(ids);
+    table.addEventListener("click", onTableClick);
+    document.getElementById("order").addEventListener("click", onSortBar);
+    document.getElementById("rows-by").addEventListener("click", onRowsBy);
+    fetchMatrix();
   }
 
   function done() { main.dataset.ready = "true"; }

@@ -10,6 +10,8 @@
     active: { icon: "…", color: "#E69F00" },
     cancelled: { icon: "⊘", color: "#6b6b6b" },
   };
+  /** Status is never colour alone: failed bars are hatched, active dotted, cancelled crossed. */
+  const PATTERN = { failed: "/", active: ".", cancelled: "x" };
   const LANES = [
     ["actions", "action"], ["activities", "activity"], ["motions", "motion"], ["derived_motions", "derived motion"],
     ["situations", "situation"], ["reasoning", "reasoning"],
@@ -28,6 +30,7 @@
   let byId = new Map();
   let children = new Map();
   let selectedId = null;
+  let trajectoryReady = false;
 
   const rel = (t) => (t === null || t === undefined ? null : t - t0);
   const fmtRel = (t) => (t === null || t === undefined ? "–" : `${RM.fmtNum(t - t0, 2)} s`);
@@ -49,7 +52,7 @@
       marker: {
         color: typeof color === "function" ? timed.map(color) : color,
         line: { width: 0.5, color: "#333" },
-        pattern: kind === "actions" ? { shape: timed.map((i) => (i.status === "failed" ? "/" : "")), fgcolor: "#fff", size: 6 } : undefined,
+        pattern: kind === "actions" ? { shape: timed.map((i) => PATTERN[i.status] || ""), fgcolor: "#fff", size: 6 } : undefined,
       },
     };
   }
@@ -74,7 +77,7 @@
       const sorted = [...items].sort((a, b) => (a.start ?? 0) - (b.start ?? 0));
       addLanes(sorted.map((i) => lane(label, i.type)));
       const color = kind === "actions" ? (i) => (STATUS[i.status] || STATUS.succeeded).color : KIND_COLORS[kind];
-      traces.push(barTrace(kind, label, kind === "actions" ? "action (✓ blue, ✗ hatched vermillion)" : label, items, color, minWidth));
+      traces.push(barTrace(kind, label, kind === "actions" ? "action (✓ blue, ✗ failed: hatched vermillion, … active: dotted, ⊘ cancelled: crossed)" : label, items, color, minWidth));
     }
     const events = (data.events || []).map((e) => ({ time: e.time, lane: lane("event", e.type), text: `${e.id}<br>${e.type} ${(e.objects || []).join(" – ")}<br>${fmtRel(e.time)}` }));
     const failures = (data.actions || []).flatMap((a) => (a.failures || []).map((f) => ({
@@ -148,7 +151,10 @@
     box.replaceChildren(RM.el("ul", { class: "tree", role: "tree" }, roots.map((r) => treeNode(r, 0))));
     box.addEventListener("click", (ev) => {
       const li = ev.target.closest("li[data-id]");
-      if (!li || ev.target.closest("summary") && ev.offsetX < 14) return;
+      if (!li) return;
+      const summary = ev.target.closest("summary");
+      if (summary && ev.clientX - summary.getBoundingClientRect().left < 24) return;  // the disclosure marker toggles
+      if (summary) ev.preventDefault();  // the label selects without collapsing the children
       history.replaceState(null, "", `#action-${encodeURIComponent(li.dataset.id)}`);
       select(li.dataset.id, false);
     });
@@ -195,7 +201,7 @@
     ].filter(([, v]) => v);
     document.getElementById("selected").replaceChildren(RM.el("table", { class: "list", "data-action": id },
       RM.el("tbody", {}, rows.map(([k, v]) => RM.el("tr", {}, RM.el("th", { scope: "row" }, k), RM.el("td", {}, v))))));
-    document.getElementById("traj-action").disabled = false;
+    document.getElementById("traj-action").disabled = !trajectoryReady;
     loadEsec(id);
   }
 
@@ -281,6 +287,8 @@
       form.querySelectorAll("input, select, button").forEach((n) => { n.disabled = true; });
       return;
     }
+    trajectoryReady = true;
+    document.getElementById("traj-action").disabled = selectedId === null;
     options(form.elements.frame, frames, ["base_link", "base_footprint", frames[0]]);
     options(form.elements.relative_to, targets, ["map", "world", "odom_combined", targets[0]]);
     form.elements.start.value = head.start;

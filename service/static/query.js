@@ -45,10 +45,16 @@
     return { source: "built-in", list: STATIC_EXAMPLES };
   }
 
+  /** Show an example; its memory goes to the Memory field, which then decides what runs. */
   function setQuery(ex) {
     form.elements.lang.value = ex.lang === "sparql" ? "sparql" : "json";
-    form.elements.q.value = typeof ex.query === "string" ? ex.query : JSON.stringify(ex.query, null, 2);
-    if (ex.memory) form.elements.memory.value = ex.memory;
+    let query = ex.query;
+    let memory = ex.memory;
+    if (query && typeof query === "object" && !Array.isArray(query) && query.memory) {
+      ({ memory, ...query } = query);
+    }
+    form.elements.q.value = typeof query === "string" ? query : JSON.stringify(query, null, 2);
+    form.elements.memory.value = memory || "";
   }
 
   async function showExamples() {
@@ -140,7 +146,7 @@
     if (lang === "json") {
       let body;
       try { body = JSON.parse(text); } catch (err) { RM.say("status", `The query is not valid JSON: ${err.message}`, "error"); return; }
-      if (memory && body && typeof body === "object" && !body.memory) body.memory = memory;
+      if (memory && body && typeof body === "object" && !Array.isArray(body)) body.memory = memory;  // the field wins
       req = { url: "/query", init: { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) } };
     } else {
       req = await sparqlRequest(text, memory);

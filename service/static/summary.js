@@ -54,27 +54,48 @@
         RM.el("td", { class: "num" }, RM.fmtSeconds(m.reasoning_time))))));
   }
 
+  /** Nothing to compare: say so in place of a one-slice donut. */
+  function nothing(div, caption, text) {
+    Plotly.purge(div);
+    div.replaceChildren(RM.el("p", { class: "status info no-data" }, text));
+    document.getElementById(caption).textContent = "";
+  }
+
+  function countsChart(s) {
+    const div = document.getElementById("pie-counts");
+    if (!s.n_reasoning || !s.n_actions) {
+      nothing(div, "cap-counts", `Actions: ${s.n_actions ? RM.fmtNum(s.n_actions) : "none recorded"} · ` +
+        `reasoning tasks: ${s.n_reasoning ? RM.fmtNum(s.n_reasoning) : "none recorded"} — no count chart.`);
+      return;
+    }
+    donut(div, ["Actions", "Reasoning tasks"], [s.n_actions, s.n_reasoning],
+      [RM.fmtNum(s.n_actions), RM.fmtNum(s.n_reasoning)], "Number of actions vs reasoning tasks",
+      `${RM.fmtNum(s.n_actions + s.n_reasoning)} items`);
+    document.getElementById("cap-counts").textContent =
+      `${RM.fmtNum(s.n_reasoning)} reasoning tasks, ${RM.fmtNum(s.n_actions)} actions`;
+  }
+
+  function timeChart(s) {
+    const div = document.getElementById("pie-time");
+    if (!(s.reasoning_time > 0) || !(s.action_time > 0)) {
+      nothing(div, "cap-time", `Action execution: ${s.action_time > 0 ? RM.fmtSeconds(s.action_time) : "none recorded"} · ` +
+        `reasoning: ${s.reasoning_time > 0 ? RM.fmtSeconds(s.reasoning_time) : "none recorded"} — no time chart.`);
+      return;
+    }
+    donut(div, ["Action execution", "Reasoning"], [s.action_time, s.reasoning_time],
+      [RM.fmtSeconds(s.action_time), RM.fmtSeconds(s.reasoning_time)], "Time in action execution vs reasoning",
+      RM.fmtSeconds(s.action_time + s.reasoning_time));
+    document.getElementById("cap-time").textContent =
+      `execution ${RM.fmtSeconds(s.action_time)}, reasoning ${RM.fmtSeconds(s.reasoning_time)}`;
+  }
+
+  function where() {
+    return ids.length ? RM.scopeText(ids) : "any memory";
+  }
+
   function charts(s) {
-    const counts = document.getElementById("pie-counts");
-    const time = document.getElementById("pie-time");
-    if (s.n_actions + s.n_reasoning > 0) {
-      donut(counts, ["Actions", "Reasoning tasks"], [s.n_actions, s.n_reasoning],
-        [RM.fmtNum(s.n_actions), RM.fmtNum(s.n_reasoning)], "Number of actions vs reasoning tasks",
-        `${RM.fmtNum(s.n_actions + s.n_reasoning)} items`);
-      document.getElementById("cap-counts").textContent =
-        `${RM.fmtNum(s.n_reasoning)} reasoning tasks, ${RM.fmtNum(s.n_actions)} actions`;
-    } else {
-      counts.replaceChildren(RM.el("p", { class: "status warn" }, "No actions or reasoning tasks to count."));
-    }
-    if (s.action_time + s.reasoning_time > 0) {
-      donut(time, ["Action execution", "Reasoning"], [s.action_time, s.reasoning_time],
-        [RM.fmtSeconds(s.action_time), RM.fmtSeconds(s.reasoning_time)], "Time in action execution vs reasoning",
-        RM.fmtSeconds(s.action_time + s.reasoning_time));
-      document.getElementById("cap-time").textContent =
-        `execution ${RM.fmtSeconds(s.action_time)}, reasoning ${RM.fmtSeconds(s.reasoning_time)}`;
-    } else {
-      time.replaceChildren(RM.el("p", { class: "status warn" }, "No timed actions or reasoning tasks."));
-    }
+    countsChart(s);
+    timeChart(s);
   }
 
   async function load() {
@@ -88,7 +109,9 @@
       return;
     }
     const s = r.data;
-    RM.say("status", s.memories.length ? "" : "No memories stored yet.", "warn");
+    if (!s.memories.length) RM.say("status", "No memories stored yet.", "warn");
+    else if (!s.n_reasoning) RM.say("status", `No reasoning tasks recorded in ${where()}: the charts have nothing to compare the actions with.`, "warn");
+    else RM.say("status", "");
     charts(s);
     figures(s);
     perMemory(s);
