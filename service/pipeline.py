@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 import parsers
-from memories.importers import import_files
+from memories.importers import UnknownFormat, import_files
 from memories.model import Memory
 from memories.store.base import MemoryExists, Store
-from memories.validation import parse_memory
+from memories.validation import InvalidMemory, Problem, parse_memory
 
 
 def ingest(store: Store, memory: Memory, *, replace: bool = False) -> str:
@@ -39,7 +39,14 @@ def content_id(files: Mapping[str, bytes]) -> str:
 
 
 def ingest_import(store: Store, fmt: str, files: Mapping[str, bytes], *, replace: bool = False) -> str:
-    doc, arrays = import_files(fmt, files)
+    try:
+        doc, arrays = import_files(fmt, files)
+    except (InvalidMemory, UnknownFormat):
+        raise
+    except Exception as exc:  # noqa: BLE001 - a foreign log that breaks its importer is bad input, not a crash
+        raise InvalidMemory(
+            [Problem("", f"cannot import as {fmt}: {type(exc).__name__}: {exc}")], "Import failed"
+        ) from exc
     header = doc.get("memory")
     if isinstance(header, dict) and not header.get("id"):
         header["id"] = content_id({k: v for k, v in files.items() if v})

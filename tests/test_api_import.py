@@ -71,3 +71,14 @@ def test_cli_loads_owl_files(tmp_path):
     result = CliRunner().invoke(cli, ["load", str(CRAM), "--store", str(tmp_path / "s")])
     assert result.exit_code == 0, result.output
     assert SQLiteStore(tmp_path / "s").memory_ids()
+
+
+def test_raw_upload_is_named_by_filename_and_broken_logs_are_422(client):
+    body = need(CRAM).read_bytes()
+    r = client.post("/memories/import?format=knowrob-owl&filename=pick_and_place.owl", content=body)
+    assert r.status_code == 201, r.text
+    assert client.get(f"/memories/{r.json()['id']}").json()["name"] == "pick_and_place"
+    broken = body.replace(b"timepoint_1396", b"timepoint_x1396", 1)
+    r = client.post("/memories/import?format=knowrob-owl", content=broken)
+    assert 400 <= r.status_code < 500, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")

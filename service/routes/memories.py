@@ -48,11 +48,12 @@ async def import_memory(
     store: StoreDep,
     format: Annotated[str, Query(description=", ".join(IMPORTERS))],
     replace: bool = False,
+    filename: Annotated[str | None, Query(description="name of a raw-body upload (names the memory)")] = None,
 ) -> JSONResponse:
     if request.headers.get("content-type", "").startswith("multipart/form-data"):
         files = await multipart_files(request)
     else:
-        files = {"data": await request.body()}
+        files = {filename or "": await request.body()}
     if not any(files.values()):
         raise Problem(400, "Empty body", "nothing to import", errors=[{"pointer": "", "detail": "empty body"}])
     try:
