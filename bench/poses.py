@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import socket
 import sqlite3
 import subprocess
 import sys
@@ -45,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from memories.poses import PoseService, scalar, transforms  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
+from tests.processes import free_port, stop_process  # noqa: E402
 
 T0 = 1_700_000_000.0
 DEPTH = 5
@@ -217,12 +217,6 @@ def batch_rate(fn: Callable[[np.ndarray], Any], times: np.ndarray, repeats: int 
     return times.size / best
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def http_rate(store_dir: Path, frame: str, times: np.ndarray, progress: Progress) -> float | str:
     try:
         import httpx
@@ -260,11 +254,7 @@ def http_rate(store_dir: Path, frame: str, times: np.ndarray, progress: Progress
             one(float(times[0]))
             return rate(one, times, progress, "over HTTP")
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)
 
 
 # --------------------------------------------------------------------------- main

@@ -17,25 +17,22 @@ from __future__ import annotations
 
 import argparse
 import random
-import socket
 import statistics
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import uvicorn  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from memories.store.sqlite import SQLiteStore  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from service.app import create_app  # noqa: E402
 from service.config import Settings  # noqa: E402
-from tests.browser import launch  # noqa: E402
+from tests.browser import launch, serving  # noqa: E402
 
 ACTION_TYPES = ("Navigating", "Grasping", "Lifting", "Placing", "Perceiving", "Opening", "Closing", "Pouring")
 FAILURE_TYPES = (
@@ -90,27 +87,6 @@ def fill(store: SQLiteStore) -> list[str]:
     return ids
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def serve(store: SQLiteStore) -> tuple[uvicorn.Server, threading.Thread, str]:
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(Settings(), store), host="127.0.0.1", port=port, log_level="warning")
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.05)
-    return server, thread, f"http://127.0.0.1:{port}"
-
-
 def time_to_ready(browser: Any, url: str, check: str) -> float:
     """Seconds from navigation to `main[data-ready]`, in a fresh context (no warm caches)."""
     context = browser.new_context(viewport={"width": 1280, "height": 800})
@@ -144,10 +120,9 @@ def main() -> None:
         print(
             f"stored {len(ids)} memories, {len(ids) * ACTIONS_PER_MEMORY} actions in {time.perf_counter() - t0:.1f} s"
         )
-        server, thread, base = serve(store)
         few = ",".join(ids[:BASELINE_MEMORIES])
         try:
-            with sync_playwright() as p:
+            with serving(create_app(Settings(), store)) as base, sync_playwright() as p:
                 browser = launch(p)
                 time_to_ready(browser, f"{base}/ui/errors?memory={few}", "#matrix tbody tr")  # warm-up
                 figures = {
@@ -167,8 +142,6 @@ def main() -> None:
                 }
                 browser.close()
         finally:
-            server.should_exit = True
-            thread.join(15)
             store.close()
     print(
         f"error matrix, {MEMORIES} memories / {MEMORIES * ACTIONS_PER_MEMORY} actions: {figures['errors_all_s']:.3f} s"

@@ -1,6 +1,9 @@
 """Headless Debian Chromium driven by pip's playwright (never `playwright install`), and the
 helpers the browser tests share: a live app under uvicorn, a watched page, matrix readers.
 
+The live app (`live_app`) is the service on a fresh SQLite store, served by `serving`; each test
+module subclasses `LiveApp` with what it loads.
+
 The flags keep Chromium from reaching out to the network (this machine's network is closed,
 and background connections would show up as failed requests) and let it run as root. On top of
 that every watched page routes requests: anything not addressed to the loopback app is aborted
@@ -9,17 +12,22 @@ and recorded, and a test fails if a page even tried (the dashboards must work of
 
 from __future__ import annotations
 
+import os
 import re
-import socket
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 from urllib.parse import urlsplit
+
+import httpx
+import pytest
+
+from tests.processes import free_port
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -38,15 +46,31 @@ READY = "main[data-ready]"
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "[::1]", "::1"}
 
 
+def require_chromium() -> None:
+    """Skip the calling test module without Debian's Chromium; in CI (`make install` puts it there) fail."""
+    if CHROMIUM.exists():
+        return
+    if os.environ.get("CI"):
+        pytest.fail(f"{CHROMIUM} not installed, though `make install` should have installed it", pytrace=False)
+    pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)", allow_module_level=True)
+
+
 def launch(playwright: Any) -> Any:
     """A headless browser from the `sync_playwright()` context."""
     return playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+@contextmanager
+def chromium() -> Iterator[Any]:
+    """A launched headless browser (see `launch`), closed on exit."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = launch(p)
+        try:
+            yield b
+        finally:
+            b.close()
 
 
 @contextmanager
@@ -68,6 +92,55 @@ def serving(app: Any) -> Iterator[str]:
     finally:
         server.should_exit = True
         thread.join(15)
+
+
+@dataclass
+class LiveApp:
+    """The app under uvicorn: its base URL and an HTTP client on it."""
+
+    base: str
+    http: httpx.Client
+
+    def get(self, path: str) -> Any:
+        r = self.http.get(path)
+        r.raise_for_status()
+        return r.json()
+
+    def post_memory(self, doc: dict[str, Any]) -> str:
+        """Store a v1 document over the API (must answer 201); its memory id."""
+        r = self.http.post("/memories", json=doc)
+        assert r.status_code == 201, r.text
+        return r.json()["id"]
+
+
+L = TypeVar("L", bound=LiveApp)
+
+
+@contextmanager
+def live_app(store_dir: Path, make: Callable[[str, httpx.Client], L]) -> Iterator[L]:
+    """The service on a fresh SQLite store in `store_dir`, served (`serving`); yields `make(base, client)`."""
+    from memories.store.sqlite import SQLiteStore
+    from service.app import create_app
+    from service.config import Settings
+
+    store = SQLiteStore(store_dir)
+    try:
+        with serving(create_app(Settings(), store)) as base, httpx.Client(base_url=base, timeout=60) as http:
+            yield make(base, http)
+    finally:
+        store.close()
+
+
+def live_fixture(store_name: str, make: Callable[[str, httpx.Client], L], load: Callable[[L], None]) -> Any:
+    """A module-scoped `live` fixture: `live_app` on a temp store named `store_name`, filled by `load`."""
+
+    @pytest.fixture(scope="module")
+    def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[L]:
+        with live_app(tmp_path_factory.mktemp(store_name), make) as state:
+            load(state)
+            yield state
+
+    return live
 
 
 def is_local(url: str) -> bool:
@@ -191,6 +264,19 @@ def column_totals(page: Any) -> dict[str, int]:
 
 def row_labels(page: Any) -> list[str]:
     return page.eval_on_selector_all("#matrix tbody tr", "rs => rs.map(r => r.dataset.row)")
+
+
+def check_rarest_column_cell(page: Any, expected: Counter[str]) -> None:
+    """On the error matrix: rows sorted by the rarest failure column start with that column's
+    largest cell, and clicking the cell lists as many failures."""
+    rarest = min(expected, key=lambda k: (expected[k], k))
+    page.locator(f"#matrix thead button.hdr[data-label='{rarest}']").click()
+    first = row_labels(page)[0]
+    cells = rendered_matrix(page)
+    assert cells[first][rarest] == max(r.get(rarest, 0) for r in cells.values())
+    page.locator(f"#matrix button.cell[data-row='{first}'][data-col='{rarest}']").click()
+    page.wait_for_selector("#cell-table tbody tr")
+    assert page.locator("#cell-table tbody tr").count() == cells[first][rarest]
 
 
 def owl_failure_counts(source: Path | Any) -> Counter[str]:

@@ -1,10 +1,8 @@
-"""Shared fixtures: a SecantusDB wire-protocol server, the shared data directory, a temp store."""
+"""Shared fixtures: a SecantusDB wire-protocol server, the shared data directory, a temp store,
+a headless browser."""
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -12,11 +10,13 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from memories.store import open_store
 from memories.store.base import Store
+from tests.processes import free_port, stop_process
 
 SECANTUS_READY_SECONDS = 20.0
 
@@ -34,12 +34,6 @@ class MongoServer:
 
 def fresh_database_name(prefix: str = "rmtest") -> str:
     return f"{prefix}_{uuid.uuid4().hex[:12]}"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def split_mongo_uri(uri: str) -> MongoServer:
@@ -70,18 +64,6 @@ def wait_for_ping(url: str, proc: subprocess.Popen | None, seconds: float) -> No
             client.close()
 
 
-def stop_process(proc: subprocess.Popen, grace: float = 5.0) -> None:
-    """SIGTERM the process we started, SIGKILL it if it does not exit within `grace` seconds."""
-    if proc.poll() is not None:
-        return
-    os.kill(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(grace)
-    except subprocess.TimeoutExpired:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(grace)
-
-
 def secantus_command(port: int, storage: Path, config: Path) -> list[str]:
     """`--config` on an empty file keeps the server from picking up a stray secantusd.toml."""
     exe = Path(sys.executable).with_name("secantusd-py")
@@ -105,7 +87,7 @@ def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoS
         wait_for_ping(server.url("admin"), proc, SECANTUS_READY_SECONDS)
         yield server
     finally:
-        stop_process(proc)
+        stop_process(proc, grace=5.0)
         log.close()
 
 
@@ -113,6 +95,15 @@ def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoS
 def shared_data() -> Path:
     """Data shared between checkouts (large samples, recordings), beside the repository."""
     return Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    """A headless Chromium per test module (`tests.browser`); the browser tests skip without one."""
+    from tests.browser import chromium
+
+    with chromium() as b:
+        yield b
 
 
 @pytest.fixture()

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from memories.model import Memory
+
 
 def pose_entry(frame: str, parent: str, t0: float, t1: float, hz: float = 10.0, seed: int = 0) -> dict[str, Any]:
     rng = np.random.default_rng(seed)
@@ -97,5 +99,23 @@ def memory_doc(memory_id: str = "mem-1") -> dict[str, Any]:
                     "source": "human",
                 }
             ],
+        }
+    )
+
+
+def ev(i: str, t: float, typ: str, *objs: str, **kw: Any) -> dict[str, Any]:
+    """A v1 event `i` of type `typ` at `t` between `objs`."""
+    return {"id": i, "time": t, "type": typ, "objects": list(objs), **kw}
+
+
+def force_memory(objects: list[dict[str, Any]], events: list[dict[str, Any]], motions=()) -> Memory:
+    """A hand-made memory of `objects`, `events` and `motions` for the force-dynamics parsers."""
+    return Memory(
+        {
+            "format": "robomemory/1",
+            "memory": {"id": "m", "name": "m", "start": 0.0, "end": 100.0},
+            "objects": objects,
+            "events": events,
+            "motions": list(motions),
         }
     )

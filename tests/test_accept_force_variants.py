@@ -14,7 +14,6 @@ import random
 import string
 from collections import Counter
 from collections.abc import Callable
-from pathlib import Path
 
 import pytest
 import rdflib
@@ -26,26 +25,15 @@ from memories.query.narrative import failure_is_a
 from memories.validation import parse_memory
 from parsers.allen import occurs_during
 from parsers.force import derive
+from tests.knowrob import KR, LOGS, ln, need, owl_log
 
-LOGS = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "knowrob_data" / "logs"
 PANCAKE = LOGS / "simulation" / "pancakemaking_full"
 CRAM = LOGS / "robots" / "cram" / "pick-and-place" / "cram_log.owl"
-KR = rdflib.Namespace("http://knowrob.org/kb/knowrob.owl#")
 SIM = rdflib.Namespace("http://knowrob.org/kb/knowrob_sim.owl#")
 EPISODES = ("pf_1", "pf_2", "pf_3")
 
 Graph = rdflib.Graph
 Edit = Callable[[Graph], Graph]
-
-
-def need(p: Path) -> Path:
-    if not p.exists():
-        pytest.skip(f"shared data not found at {p}")
-    return p
-
-
-def ln(node) -> str:
-    return str(node).rsplit("#", 1)[-1]
 
 
 def seconds(node) -> float:
@@ -372,25 +360,13 @@ def test_cram_failure_shared_by_two_actions_is_listed_once(cram):
 
 
 def test_subaction_cycle_does_not_hang():
-    owl = b"""<?xml version="1.0"?>
-<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
-  xmlns:knowrob="http://knowrob.org/kb/knowrob.owl#">
- <rdf:Description rdf:about="http://x/log#A">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#CRAMAction"/>
-  <knowrob:startTime rdf:resource="http://x/log#timepoint_1"/>
-  <knowrob:subAction rdf:resource="http://x/log#B"/>
-  <knowrob:eventFailure rdf:resource="http://x/log#F"/>
- </rdf:Description>
- <rdf:Description rdf:about="http://x/log#B">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#CRAMAction"/>
-  <knowrob:startTime rdf:resource="http://x/log#timepoint_2"/>
-  <knowrob:subAction rdf:resource="http://x/log#A"/>
-  <knowrob:caughtFailure rdf:resource="http://x/log#F"/>
- </rdf:Description>
- <rdf:Description rdf:about="http://x/log#F">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#ObjectNotFound"/>
- </rdf:Description>
-</rdf:RDF>"""
+    owl = owl_log(
+        {
+            "A": {"type": "CRAMAction", "startTime": "timepoint_1", "subAction": "B", "eventFailure": "F"},
+            "B": {"type": "CRAMAction", "startTime": "timepoint_2", "subAction": "A", "caughtFailure": "F"},
+            "F": {"type": "ObjectNotFound"},
+        }
+    )
     doc = import_knowrob_owl(owl, "cycle")
     (f,) = [f for a in doc["actions"] for f in a["failures"]]
     assert f["type"] == "ObjectNotFound" and f["handler"] == "B"

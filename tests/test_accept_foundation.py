@@ -30,8 +30,9 @@ import jsonschema
 import numpy as np
 import pytest
 
-from tests.conftest import MongoServer, free_port, fresh_database_name
+from tests.conftest import MongoServer, fresh_database_name
 from tests.factories import memory_doc, pose_entry
+from tests.processes import free_port, stop_process
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,17 +67,6 @@ def wait_for_health(base: str, proc: subprocess.Popen, seconds: float = 60.0) ->
     raise TimeoutError(f"no /health answer from {base} in {seconds} s")
 
 
-def stop(proc: subprocess.Popen) -> None:
-    """Stop the process we started, by its PID; SIGKILL if it does not exit."""
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
-
-
 @contextmanager
 def serve(store: Path, max_body: int = LIMIT, *args: str) -> Iterator[Live]:
     port = free_port()
@@ -89,7 +79,7 @@ def serve(store: Path, max_body: int = LIMIT, *args: str) -> Iterator[Live]:
         wait_for_health(base, proc)
         yield Live(base, store, proc)
     finally:
-        stop(proc)
+        stop_process(proc)
 
 
 @pytest.fixture(scope="module")

@@ -10,42 +10,37 @@ the raw OWL graph with rdflib, never from the importer. Pages run offline (`test
 from __future__ import annotations
 
 import json
-import os
 import re
 import time
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
-from memories.store.sqlite import SQLiteStore
-from service.app import create_app
-from service.config import Settings
 from tests.browser import (
-    CHROMIUM,
     DESKTOP,
     PHONE,
     READY,
+    LiveApp,
+    check_rarest_column_cell,
     column_totals,
     contrasts,
     drop_file,
-    launch,
+    live_fixture,
     opened,
     overflow,
     owl_failure_counts,
     rendered_matrix,
+    require_chromium,
     row_labels,
-    serving,
     settle,
     shot,
 )
 
 pytestmark = pytest.mark.browser
-sync_api = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("playwright.sync_api")
 rdflib = pytest.importorskip("rdflib")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,10 +53,7 @@ TIMEPOINT = re.compile(r"timepoint_(-?\d+(?:\.\d+)?)$")
 NO_TASK = "(no task)"
 AA = 4.5  # WCAG AA contrast for normal text
 
-if not CHROMIUM.exists():
-    if os.environ.get("CI"):
-        pytest.fail(f"{CHROMIUM} not installed", pytrace=False)
-    pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)", allow_module_level=True)
+require_chromium()
 if not CRAM_LOG.exists() or not SHERLOCK_LOG.exists():
     pytest.skip(f"shared KnowRob logs missing under {LOGS}", allow_module_level=True)
 
@@ -148,16 +140,9 @@ def owl_action_count(g: Any) -> int:
 
 # ----------------------------------------------------------------------------- the live app
 @dataclass
-class Live:
-    base: str
-    http: httpx.Client
+class Live(LiveApp):
     ids: dict[str, str] = field(default_factory=dict)
     graphs: dict[str, Any] = field(default_factory=dict)
-
-    def get(self, path: str) -> Any:
-        r = self.http.get(path)
-        r.raise_for_status()
-        return r.json()
 
 
 def import_owl(live: Live, name: str, data: bytes) -> None:
@@ -177,31 +162,10 @@ def load(live: Live) -> None:
     import_owl(live, "cram", CRAM_LOG.read_bytes())
     import_owl(live, "sherlock", SHERLOCK_LOG.read_bytes())
     for name in ("pr2_pick_and_place", "pouring"):
-        r = live.http.post("/memories", json=json.loads((SAMPLES / f"{name}.json").read_text()))
-        assert r.status_code == 201, r.text
-        live.ids[name] = r.json()["id"]
+        live.ids[name] = live.post_memory(json.loads((SAMPLES / f"{name}.json").read_text()))
 
 
-@pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
-    store = SQLiteStore(tmp_path_factory.mktemp("accept-ui-store"))
-    try:
-        with serving(create_app(Settings(), store)) as base, httpx.Client(base_url=base, timeout=60) as http:
-            state = Live(base, http)
-            load(state)
-            yield state
-    finally:
-        store.close()
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    with sync_api.sync_playwright() as p:
-        b = launch(p)
-        try:
-            yield b
-        finally:
-            b.close()
+live = live_fixture("accept-ui-store", Live, load)
 
 
 def status_text(page: Any) -> str:
@@ -234,14 +198,7 @@ def test_error_matrix_column_totals_equal_raw_owl_counts(live: Live, browser: An
         shown = page.locator("#matrix thead button.hdr[data-axis='col'] .lbl").all_inner_texts()
         assert {s.replace("\u200b", "").replace("\n", "") for s in shown} >= set(expected), shown
         matrix_contrast_ok(page)
-        rarest = min(expected, key=lambda k: (expected[k], k))
-        page.locator(f"#matrix thead button.hdr[data-label='{rarest}']").click()
-        first = row_labels(page)[0]
-        cells = rendered_matrix(page)
-        assert cells[first][rarest] == max(r.get(rarest, 0) for r in cells.values())
-        page.locator(f"#matrix button.cell[data-row='{first}'][data-col='{rarest}']").click()
-        page.wait_for_selector("#cell-table tbody tr")
-        assert page.locator("#cell-table tbody tr").count() == cells[first][rarest]
+        check_rarest_column_cell(page, expected)
         shot(page, f"accept-errors-{name}")
 
 

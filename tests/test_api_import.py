@@ -14,23 +14,16 @@ from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.cli import app as cli
 from service.config import Settings
+from tests.knowrob import KR, LOGS, need
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "knowrob_data" / "logs"
-CRAM = DATA / "robots" / "cram" / "pick-and-place" / "cram_log.owl"
-KNOWROB = rdflib.Namespace("http://knowrob.org/kb/knowrob.owl#")
-
-
-def need(path: Path) -> Path:
-    if not path.exists():
-        pytest.skip(f"shared data not found at {path}")
-    return path
+CRAM = LOGS / "robots" / "cram" / "pick-and-place" / "cram_log.owl"
 
 
 def raw_failure_counts(path: Path) -> Counter:
     """Failure types counted straight from the OWL: objects of knowrob:eventFailure, by rdf:type."""
     g = rdflib.Graph().parse(path, format="xml")
     counts: Counter = Counter()
-    for failure in set(g.objects(None, KNOWROB.eventFailure)):
+    for failure in set(g.objects(None, KR.eventFailure)):
         for t in g.objects(failure, rdflib.RDF.type):
             name = str(t).rsplit("#", 1)[-1]
             if name.lower() != "namedindividual":
@@ -52,7 +45,7 @@ def test_cram_log_import_over_rest(client):
     failures = client.get(f"/memories/{mid}/failures?limit=10000").json()["items"]
     assert Counter(f["type"] for f in failures) == raw_failure_counts(CRAM)
     g = rdflib.Graph().parse(CRAM, format="xml")
-    assert client.get(f"/memories/{mid}").json()["counts"]["actions"] == len(set(g.subjects(KNOWROB.endTime, None)))
+    assert client.get(f"/memories/{mid}").json()["counts"]["actions"] == len(set(g.subjects(KR.endTime, None)))
     again = client.post("/memories/import?format=knowrob-owl", content=body)
     assert again.status_code == 409
     assert client.post("/memories/import?format=knowrob-owl&replace=true", content=body).status_code == 201

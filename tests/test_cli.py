@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -16,6 +15,7 @@ from typer.testing import CliRunner
 
 from service.cli import SAMPLES, app
 from tests.factories import memory_doc
+from tests.processes import free_port, stop_process
 
 runner = CliRunner()
 BIN = Path(sys.executable).parent
@@ -53,12 +53,6 @@ def test_load_list_export_round_trip(tmp_path):
     assert runner.invoke(app, ["load", str(path), "--store", store, "--replace"]).exit_code == 0
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_serve_with_samples_answers_health(tmp_path):
     samples = sorted(SAMPLES.glob("*.json"))
     if not samples:
@@ -85,8 +79,4 @@ def test_serve_with_samples_answers_health(tmp_path):
         listed = httpx.get(f"http://127.0.0.1:{port}/memories").json()
         assert listed["total"] == len(samples)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)

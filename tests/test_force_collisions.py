@@ -14,24 +14,9 @@ import pytest
 from memories.model import Memory
 from memories.validation import loads, parse_memory
 from parsers.force import derive
+from tests.factories import ev, force_memory
 
 SAMPLES = Path(__file__).resolve().parents[1] / "memories" / "samples"
-
-
-def ev(i, t, typ, *objs, **kw):
-    return {"id": i, "time": t, "type": typ, "objects": list(objs), **kw}
-
-
-def memory(objects, events, motions=()):
-    return Memory(
-        {
-            "format": "robomemory/1",
-            "memory": {"id": "m", "name": "m", "start": 0.0, "end": 100.0},
-            "objects": objects,
-            "events": events,
-            "motions": list(motions),
-        }
-    )
 
 
 def collisions(d) -> list[list[str]]:
@@ -71,7 +56,7 @@ POUR = [
 def test_pick_pour_place_expects_all_its_contacts():
     """Hand–cup (carrying), cup–table (lift-off, set-down), milk–bowl (the poured fluid
     reaching its target): all accounted for."""
-    d = derive(memory(OBJECTS, POUR))
+    d = derive(force_memory(OBJECTS, POUR))
     assert {a["type"] for a in d["activities"]} >= {"PickAndPlace", "Pouring"}
     assert collisions(d) == []
 
@@ -83,12 +68,12 @@ def test_poured_fluid_touching_its_target_again_after_the_flow_is_expected():
         ev("out", 4.0, "LeavingContactEvent", "milk", "bowl"),
         ev("back", 4.5, "ContactEvent", "milk", "bowl"),
     ]
-    assert collisions(derive(memory(OBJECTS, events))) == []
+    assert collisions(derive(force_memory(OBJECTS, events))) == []
 
 
 def test_inferred_target_is_expected_too():
     events = [{k: v for k, v in e.items() if k != "target"} for e in POUR]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     (pour,) = [a for a in d["activities"] if a["type"] == "Pouring"]
     assert pour["target"] == "bowl" and pour["target_inferred"]
     assert collisions(d) == []
@@ -96,7 +81,7 @@ def test_inferred_target_is_expected_too():
 
 def test_spilled_fluid_landing_is_the_spill_not_a_collision():
     events = [ev("in", 3.2, "ContactEvent", "milk", "floor") if e["id"] == "in" else e for e in POUR]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     assert [a["rule"] for a in d["activities"] if a["type"] == "Spilling"] == ["spilling-missed-target"]
     assert collisions(d) == []
 
@@ -106,7 +91,7 @@ def test_carried_cup_bumping_a_third_object_is_a_collision():
         ev("bump", 4, "ContactEvent", "cup", "bowl"),
         ev("unbump", 4.1, "LeavingContactEvent", "cup", "bowl"),
     ]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     (col,) = [a for a in d["activities"] if a["type"] == "Collision"]
     assert col["evidence"] == ["bump"] and (col["start"], col["end"]) == (4, 4.1)
     assert col["objects"] == ["cup", "bowl"]
@@ -119,7 +104,7 @@ def test_hand_hitting_an_object_it_never_grasps_is_a_collision():
         ev("hit", 2.5, "ContactEvent", "hand2", "sponge"),
         ev("off", 2.6, "LeavingContactEvent", "hand2", "sponge"),
     ]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     assert collisions(d) == [["hit"]]
     on_sponge = [m for m in d["derived_motions"] if "sponge" in m["objects"]]
     assert [m["type"] for m in on_sponge] == ["ArmMotion"]
@@ -131,12 +116,12 @@ def test_carrying_hand_hitting_the_table_is_a_collision():
         ev("knock", 4.2, "ContactEvent", "hand", "table"),
         ev("up", 4.3, "LeavingContactEvent", "hand", "table"),
     ]
-    assert collisions(derive(memory(OBJECTS, events))) == [["knock"]]
+    assert collisions(derive(force_memory(OBJECTS, events))) == [["knock"]]
 
 
 def test_contact_outside_any_activity_is_not_a_collision():
     events = POUR + [ev("late", 50, "ContactEvent", "cup", "bowl")]
-    assert collisions(derive(memory(OBJECTS, events))) == []
+    assert collisions(derive(force_memory(OBJECTS, events))) == []
 
 
 #: the knife is taken off the board, cuts the bread (lying in the bowl), goes through onto
@@ -160,20 +145,20 @@ CUT = [
 def test_cutting_motion_expects_the_cut_and_what_the_cut_object_rests_on():
     """Knife–bread (the cut), knife–slice (a created piece), knife–bowl (the bread rests in
     the bowl at the cut, so the knife goes through onto it): all expected."""
-    d = derive(memory(OBJECTS, CUT))
+    d = derive(force_memory(OBJECTS, CUT))
     assert [m["type"] for m in d["derived_motions"]] == ["CuttingMotion"]
     assert collisions(d) == []
 
 
 def test_cutter_hitting_an_unrelated_object_during_the_cut_is_a_collision():
     events = CUT + [ev("clink", 4, "ContactEvent", "knife", "cup")]
-    assert collisions(derive(memory(OBJECTS, events))) == [["clink"]]
+    assert collisions(derive(force_memory(OBJECTS, events))) == [["clink"]]
 
 
 def test_the_bowl_is_expected_only_while_the_bread_rests_in_it():
     """Without the bread–bowl contact the bowl is nothing to the cut: knife–bowl collides."""
     events = [e for e in CUT if e["id"] != "b0"]
-    assert collisions(derive(memory(OBJECTS, events))) == [["through"]]
+    assert collisions(derive(force_memory(OBJECTS, events))) == [["through"]]
 
 
 def _sample(name: str) -> Memory:

@@ -2,29 +2,13 @@
 
 from __future__ import annotations
 
-from memories.model import Memory
 from parsers.force import derive
 from parsers.force.expansion import expand, situation_items
-
-
-def ev(i, t, typ, *objs, **kw):
-    return {"id": i, "time": t, "type": typ, "objects": list(objs), **kw}
+from tests.factories import ev, force_memory
 
 
 def sits_of(events):
     return {s["id"]: s for s in situation_items(expand(events))}
-
-
-def memory(objects, events, motions=()):
-    return Memory(
-        {
-            "format": "robomemory/1",
-            "memory": {"id": "m", "name": "m", "start": 0.0, "end": 100.0},
-            "objects": objects,
-            "events": events,
-            "motions": list(motions),
-        }
-    )
 
 
 def test_contact_then_leaving_is_one_closed_situation():
@@ -131,7 +115,7 @@ def by_type(items):
 
 
 def test_hand_contact_motion_is_pouring_and_pick_and_place():
-    d = derive(memory(OBJECTS, PICK_POUR_PLACE))
+    d = derive(force_memory(OBJECTS, PICK_POUR_PLACE))
     (motion,) = d["derived_motions"]
     assert motion["type"] == "PouringMotion" and motion["rule"] == "hand-contact"
     assert motion["part_moved"] == "arm" and motion["carried"] == "cup"
@@ -151,7 +135,7 @@ def test_fluid_landing_elsewhere_than_explicit_target_is_spilling():
         if e["type"] == "FluidFlowEvent":
             e["target"] = "bowl"
     events[4] = ev("in", 3.2, "ContactEvent", "milk", "floor")
-    acts = by_type(derive(memory(OBJECTS, events))["activities"])
+    acts = by_type(derive(force_memory(OBJECTS, events))["activities"])
     assert "Pouring" not in acts
     assert [a["rule"] for a in acts["Spilling"]] == ["spilling-missed-target"]
 
@@ -162,7 +146,7 @@ def test_flow_without_pouring_motion_is_spilling_and_stray_contact_is_collision(
         ev("f10", 7.5, "FluidFlowEvent", "milk", fluid="milk", source="bowl"),
         ev("bump", 4, "ContactEvent", "cup", "bowl"),
     ]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     acts = by_type(d["activities"])
     assert [a["rule"] for a in acts["Spilling"]] == ["spilling-unintended"]
     assert [a["evidence"] for a in acts["Collision"]] == [["bump"]]
@@ -170,17 +154,17 @@ def test_flow_without_pouring_motion_is_spilling_and_stray_contact_is_collision(
 
 def test_motion_stream_gates_motions():
     stream = [{"id": "m1", "type": "ArmMotion", "part_moved": "arm", "start": 1.5, "end": 5.5}]
-    d = derive(memory(OBJECTS, PICK_POUR_PLACE, stream))
+    d = derive(force_memory(OBJECTS, PICK_POUR_PLACE, stream))
     (motion,) = d["derived_motions"]
     assert motion["rule"] == "motion-stream" and "m1" in motion["evidence"]
     far = [{"id": "m1", "type": "ArmMotion", "part_moved": "arm", "start": 50, "end": 60}]
-    assert derive(memory(OBJECTS, PICK_POUR_PLACE, far))["derived_motions"] == []
+    assert derive(force_memory(OBJECTS, PICK_POUR_PLACE, far))["derived_motions"] == []
 
 
 def test_support_gap_infers_carrying_without_hand_contact():
     events = [ev("c0", 0, "ContactEvent", "cup", "table"), ev("lift", 2, "LeavingContactEvent", "cup", "table"),
               ev("put", 5, "ContactEvent", "cup", "table")]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     (motion,) = d["derived_motions"]
     assert (motion["type"], motion["rule"], motion["start"], motion["end"]) == ("CarryingMotion", "support-gap", 2, 5)
     assert motion["part_moved"] == "arm"  # the memory's only body part, via its arm
@@ -189,7 +173,7 @@ def test_support_gap_infers_carrying_without_hand_contact():
 
 def test_hand_on_table_is_not_carrying():
     events = [ev("c", 1, "ContactEvent", "hand", "table"), ev("l", 2, "LeavingContactEvent", "hand", "table")]
-    d = derive(memory(OBJECTS, events))
+    d = derive(force_memory(OBJECTS, events))
     assert [m["type"] for m in d["derived_motions"]] == ["ArmMotion"]
     assert d["activities"] == []
 
@@ -198,12 +182,12 @@ def test_cutting_motion():
     objs = OBJECTS + [{"id": "knife", "type": "Knife"}, {"id": "bread", "type": "Bread"}]
     events = [ev("h", 1, "ContactEvent", "hand", "knife"), ev("cut", 2, "DestructionEvent", "bread", cutter="knife"),
               ev("r", 3, "LeavingContactEvent", "hand", "knife")]
-    (m,) = derive(memory(objs, events))["derived_motions"]
+    (m,) = derive(force_memory(objs, events))["derived_motions"]
     assert m["type"] == "CuttingMotion" and m["cut_events"] == ["cut"]
 
 
 def test_derived_items_have_architecture_shape():
-    d = derive(memory(OBJECTS, PICK_POUR_PLACE))
+    d = derive(force_memory(OBJECTS, PICK_POUR_PLACE))
     assert set(d) == {"situations", "derived_motions", "activities"}
     for kind, items in d.items():
         for it in items:

@@ -4,29 +4,17 @@ from the raw OWL with rdflib; simulation logs to contact events and annotations.
 from __future__ import annotations
 
 from collections import Counter
-from pathlib import Path
 
 import pytest
 import rdflib
 
 from memories.importers.knowrob_owl import import_files, import_knowrob_owl
 from memories.validation import InvalidMemory, parse_memory
+from tests.knowrob import KR, LOGS, ln, need, owl_log
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "knowrob_data" / "logs"
-CRAM = DATA / "robots" / "cram" / "pick-and-place" / "cram_log.owl"
-PERCEPTION = DATA / "robots" / "robosherlock" / "table-top-scene" / "cram_log.owl"
-PF1 = DATA / "simulation" / "pancakemaking_full" / "pf_1.owl"
-KR = rdflib.Namespace("http://knowrob.org/kb/knowrob.owl#")
-
-
-def need(p: Path) -> Path:
-    if not p.exists():
-        pytest.skip(f"shared data not found at {p}")
-    return p
-
-
-def ln(node) -> str:
-    return str(node).rsplit("#", 1)[-1]
+CRAM = LOGS / "robots" / "cram" / "pick-and-place" / "cram_log.owl"
+PERCEPTION = LOGS / "robots" / "robosherlock" / "table-top-scene" / "cram_log.owl"
+PF1 = LOGS / "simulation" / "pancakemaking_full" / "pf_1.owl"
 
 
 @pytest.fixture(scope="module")
@@ -126,31 +114,16 @@ def test_simulation_log_to_events_and_annotations():
 
 
 def test_owl_namedindividual_lowercase_and_generic_log():
-    owl = b"""<?xml version="1.0"?>
-<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
-  xmlns:owl="http://www.w3.org/2002/07/owl#" xmlns:knowrob="http://knowrob.org/kb/knowrob.owl#"
-  xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#">
- <owl:namedIndividual rdf:about="http://x/log#Act_1">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#Grasp"/>
-  <knowrob:startTime rdf:resource="http://x/log#timepoint_100"/>
-  <knowrob:endTime rdf:resource="http://x/log#timepoint_110"/>
-  <knowrob:subAction rdf:resource="http://x/log#Act_2"/>
-  <knowrob:objectActedOn rdf:resource="http://x/log#Mug_1"/>
- </owl:namedIndividual>
- <owl:namedIndividual rdf:about="http://x/log#Act_2">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#Reach"/>
-  <knowrob:startTime rdf:resource="http://x/log#timepoint_101"/>
-  <knowrob:eventFailure rdf:resource="http://x/log#F_1"/>
- </owl:namedIndividual>
- <owl:namedIndividual rdf:about="http://x/log#F_1">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#ObjectNotFound"/>
-  <rdfs:label>not found</rdfs:label>
-  <knowrob:startTime rdf:resource="http://x/log#timepoint_105"/>
- </owl:namedIndividual>
- <owl:namedIndividual rdf:about="http://x/log#Mug_1">
-  <rdf:type rdf:resource="http://knowrob.org/kb/knowrob.owl#Mug"/>
- </owl:namedIndividual>
-</rdf:RDF>"""
+    owl = owl_log(
+        {
+            "Act_1": {"type": "Grasp", "startTime": "timepoint_100", "endTime": "timepoint_110",
+                      "subAction": "Act_2", "objectActedOn": "Mug_1"},
+            "Act_2": {"type": "Reach", "startTime": "timepoint_101", "eventFailure": "F_1"},
+            "F_1": {"type": "ObjectNotFound", "label": "not found", "startTime": "timepoint_105"},
+            "Mug_1": {"type": "Mug"},
+        },
+        element="owl:namedIndividual",
+    )
     doc, arrays = import_files({"x.owl": owl})
     assert arrays == {}
     acts = {a["id"]: a for a in doc["actions"]}

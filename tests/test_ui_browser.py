@@ -11,67 +11,50 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import re
-import threading
-import time
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
-from memories.store.sqlite import SQLiteStore
-from service.app import create_app
-from service.config import Settings
 from tests.browser import (
-    CHROMIUM,
     DESKTOP,
     PHONE,
     READY,
+    LiveApp,
     api_matrix,
+    check_rarest_column_cell,
     column_totals,
     drop_file,
-    free_port,
-    launch,
+    live_fixture,
     opened,
     owl_failure_counts,
     rendered_matrix,
+    require_chromium,
     row_labels,
     shot,
 )
 from tests.factories import memory_doc
 
 pytestmark = pytest.mark.browser
-sync_api = pytest.importorskip("playwright.sync_api")
-uvicorn = pytest.importorskip("uvicorn")
+pytest.importorskip("playwright.sync_api")
+pytest.importorskip("uvicorn")
 
 ROOT = Path(__file__).resolve().parents[1]
 CRAM_LOG = ROOT.parent / "shared/data/knowrob_data/logs/robots/cram/pick-and-place/cram_log.owl"
 SAMPLES = ROOT / "memories" / "samples"
 
-if not CHROMIUM.exists():
-    # `make test` installs Debian's chromium, so in CI a missing browser is a failed install step.
-    if os.environ.get("CI"):
-        pytest.fail(f"{CHROMIUM} not installed, though `make install` should have installed it", pytrace=False)
-    pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)", allow_module_level=True)
+# `make test` installs Debian's chromium, so in CI a missing browser is a failed install step.
+require_chromium()
 
 
 # ----------------------------------------------------------------------------- the live app
 @dataclass
-class Live:
-    base: str
-    http: httpx.Client
+class Live(LiveApp):
     cram: str | None = None
     cram_skip: str = ""
     samples: list[str] = field(default_factory=list)
-
-    def get(self, path: str) -> Any:
-        r = self.http.get(path)
-        r.raise_for_status()
-        return r.json()
 
 
 def second_memory() -> dict[str, Any]:
@@ -97,54 +80,15 @@ def load_cram(live: Live) -> None:
 
 def load_data(live: Live) -> None:
     for doc in (memory_doc("mem-1"), second_memory()):
-        r = live.http.post("/memories", json=doc)
-        assert r.status_code == 201, r.text
+        live.post_memory(doc)
     for name in ("pr2_pick_and_place", "pouring"):
         path = SAMPLES / f"{name}.json"
         if path.exists():
-            r = live.http.post("/memories", json=json.loads(path.read_text()))
-            assert r.status_code == 201, r.text
-            live.samples.append(r.json()["id"])
+            live.samples.append(live.post_memory(json.loads(path.read_text())))
     load_cram(live)
 
 
-def wait_started(server: Any, thread: threading.Thread, seconds: float = 20.0) -> None:
-    deadline = time.monotonic() + seconds
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.05)
-
-
-@pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Live]:
-    store = SQLiteStore(tmp_path_factory.mktemp("ui-store"))
-    port = free_port()
-    config = uvicorn.Config(create_app(Settings(), store), host="127.0.0.1", port=port, log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, name="uvicorn-ui-tests", daemon=True)
-    thread.start()
-    base = f"http://127.0.0.1:{port}"
-    try:
-        wait_started(server, thread)
-        with httpx.Client(base_url=base, timeout=60) as http:
-            state = Live(base, http)
-            load_data(state)
-            yield state
-    finally:
-        server.should_exit = True
-        thread.join(15)
-        store.close()
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    with sync_api.sync_playwright() as p:
-        b = launch(p)
-        try:
-            yield b
-        finally:
-            b.close()
+live = live_fixture("ui-store", Live, load_data)
 
 
 def require_cram(live: Live) -> str:
@@ -226,14 +170,7 @@ def test_cram_error_matrix_column_totals_equal_owl_failure_counts(live: Live, br
         assert f"{sum(expected.values())} failures" in page.locator("#status").inner_text()
         assert rendered_matrix(page) == api_matrix(live.get(f"/analytics/errors?memory={cram}"))
 
-        rarest = min(expected, key=lambda k: (expected[k], k))
-        page.locator(f"#matrix thead button.hdr[data-label='{rarest}']").click()
-        first = row_labels(page)[0]
-        by_row = rendered_matrix(page)
-        assert by_row[first][rarest] == max(r.get(rarest, 0) for r in by_row.values())
-        page.locator(f"#matrix button.cell[data-row='{first}'][data-col='{rarest}']").click()
-        page.wait_for_selector("#cell-table tbody tr")
-        assert page.locator("#cell-table tbody tr").count() == by_row[first][rarest]
+        check_rarest_column_cell(page, expected)
         shot(page, "errors-cram")
 
 
