@@ -119,6 +119,8 @@ def main() -> None:
     results = {}
     with tempfile.TemporaryDirectory() as tmp, Progress(console=console) as progress:
         task = progress.add_task(f"ingest {n:,} samples", total=3)
+        # warm-up: the first ingest imports the parsers (open3d, the ontology); time the store, not imports
+        bucketed(*make_arrays(1, hz, 1.0), Path(tmp) / "warm")
         results["bucketed"] = bucketed(doc, arrays, Path(tmp) / "b")
         progress.advance(task)
         results["http"] = over_http(doc, arrays, Path(tmp) / "h")
