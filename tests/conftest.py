@@ -75,7 +75,7 @@ def secantus_command(port: int, storage: Path, config: Path) -> list[str]:
 def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoServer]:
     """A SecantusDB server (test-only stand-in for mongod) on a free loopback port."""
     if not Path(sys.executable).with_name("secantusd-py").exists():
-        pytest.skip("secantusd-py not installed (pip install SecantusDB, a dev dependency)")
+        pytest.fail("secantusd-py not installed: SecantusDB is a dev dependency (`make install`)", pytrace=False)
     root = tmp_path_factory.mktemp("secantus")
     config = root / "secantusd.toml"
     config.write_text("")

@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import httpx
-import pytest
 from typer.testing import CliRunner
 
 from service.cli import SAMPLES, app
@@ -55,8 +54,7 @@ def test_load_list_export_round_trip(tmp_path):
 
 def test_serve_with_samples_answers_health(tmp_path):
     samples = sorted(SAMPLES.glob("*.json"))
-    if not samples:
-        pytest.skip("no sample memories in memories/samples/")
+    assert samples, "the bundled sample memories are missing from memories/samples/"
     port = free_port()
     env = {**os.environ, "ROBOMEMORY_DATA": str(tmp_path / "var"), "LOG_LEVEL": "warning"}
     proc = subprocess.Popen(

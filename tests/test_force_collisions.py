@@ -163,8 +163,7 @@ def test_the_bowl_is_expected_only_while_the_bread_rests_in_it():
 
 def _sample(name: str) -> Memory:
     path = SAMPLES / name
-    if not path.exists():
-        pytest.skip(f"sample {name} not found")
+    assert path.exists(), f"bundled sample {name} is missing"
     return parse_memory(loads(path.read_bytes()))
 
 

@@ -190,9 +190,7 @@ def test_pouring_story_and_geometry():
         assert gap("cup_1", "bowl_1", e["time"]) > 0.02
 
 
-def test_cutting_sample_if_present():
-    if not (SAMPLES / "cutting.json").exists():
-        pytest.skip("no cutting sample")
+def test_cutting_sample():
     m = load("cutting.json")
     kinds = Counter(e["type"] for e in m.items("events"))
     assert kinds["DestructionEvent"] == 1 and kinds["CreationEvent"] == 2

@@ -98,8 +98,7 @@ def require_cram(live: Live) -> str:
 
 
 def require_sample(live: Live, memory_id: str) -> str:
-    if memory_id not in live.samples:
-        pytest.skip(f"sample memory {memory_id} not in memories/samples/")
+    assert memory_id in live.samples, f"bundled sample memory {memory_id} was not loaded"
     return memory_id
 
 
@@ -253,8 +252,7 @@ def test_memory_view_trajectory_marks_action_boundaries(live: Live, browser: Any
 def test_memory_view_esec_of_an_action(live: Live, browser: Any):
     memory = require_sample(live, "pouring_milk")
     with_esec = live.get(f"/analytics/memories/{memory}/timeline")["esec_actions"]
-    if not with_esec:
-        pytest.skip("the spatial parsers produced no ESEC for the pouring sample")
+    assert with_esec, "the spatial parsers produced no ESEC for the pouring sample"
     with opened(browser, f"{live.base}/ui/memories/{memory}#action-{with_esec[0]}", allowed=[(r"/esec", 404)]) as (
         page,
         _,
