@@ -37,6 +37,7 @@ from parsers.spatial.similarity import similarity as chain_similarity
 from parsers.spatial.vocab import BLOCKS
 from service import pipeline
 from service.deps import StoreDep, require_memory
+from service.openapi import documented
 from service.problems import Problem
 from service.routes.narrative import Limit, Offset, parse_window
 from service.uploads import _npz
@@ -161,24 +162,6 @@ class PredictBody(_Body):
     model: ModelName
     memory: MemoryRef
     label: str | None = Field(None, min_length=1, description="the true class, for the prediction time")
-
-
-def _inline(node: Any, defs: dict[str, Any]) -> Any:
-    if isinstance(node, dict):
-        ref = node.get("$ref", "")
-        if ref.startswith("#/$defs/"):
-            return _inline(defs[ref.removeprefix("#/$defs/")], defs)
-        return {k: _inline(v, defs) for k, v in node.items() if k != "$defs"}
-    if isinstance(node, list):
-        return [_inline(v, defs) for v in node]
-    return node
-
-
-def documented(cls: type[BaseModel]) -> dict[str, Any]:
-    """`openapi_extra` describing a JSON body the route reads itself (for its own pointers)."""
-    schema = cls.model_json_schema()
-    body = _inline(schema, schema.get("$defs", {}))
-    return {"requestBody": {"required": True, "content": {"application/json": {"schema": body}}}}
 
 
 # ------------------------------------------------------------------------------ chains

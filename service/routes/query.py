@@ -29,6 +29,7 @@ from pydantic import (
 from memories.query import examples as query_examples
 from memories.query import language, sparql
 from memories.validation import loads, pointer
+from service.openapi import documented
 from service.problems import Problem
 from service.routes.poses import memory_key, pose_service
 
@@ -223,7 +224,7 @@ def _message(error: dict[str, Any]) -> str:
 
 
 # ------------------------------------------------------------------------------ routes
-@router.post("/query", summary="Run a JSON query (see memories/QUERY.md)")
+@router.post("/query", summary="Run a JSON query (see memories/QUERY.md)", openapi_extra=documented(QueryModel))
 async def post_query(request: Request) -> dict[str, Any]:
     query = parse_query(loads(await request.body()))
     app, store = request.app, request.app.state.store
@@ -301,6 +302,7 @@ def sparql_problem(exc: sparql.SparqlError) -> Problem:
     "/sparql",
     summary="SPARQL 1.1 SELECT/ASK over one memory's knowledge graph (read-only, time-limited)",
     response_class=JSONResponse,
+    openapi_extra=documented(SparqlBody),
 )
 async def post_sparql(request: Request) -> JSONResponse:
     memory_id, text = await sparql_request(request)
