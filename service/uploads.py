@@ -15,7 +15,7 @@ from memories.validation import InvalidMemory, Problem, loads
 DEFAULT_MAX_PART = 256 * 1024 * 1024
 
 
-def _npz(data: bytes | BinaryIO, name: str) -> dict[str, np.ndarray]:
+def read_npz(data: bytes | BinaryIO, name: str) -> dict[str, np.ndarray]:
     """Arrays of an `.npz` part; a file is read in place (no second in-memory copy of a part
     that may be gigabytes)."""
     source = io.BytesIO(data) if isinstance(data, bytes | bytearray) else data
@@ -60,9 +60,9 @@ async def read_memory_upload(request: Request) -> tuple[Any, dict[str, np.ndarra
             if fname.endswith(".npz") or key.endswith(".npz") or key in ("arrays", "npz"):
                 if hasattr(value, "file"):
                     value.file.seek(0)
-                    arrays.update(await run_in_threadpool(_npz, value.file, fname or key))
+                    arrays.update(await run_in_threadpool(read_npz, value.file, fname or key))
                 else:
-                    arrays.update(_npz(value.encode(), key))
+                    arrays.update(read_npz(value.encode(), key))
             elif key == "memory" or fname.endswith(".json"):
                 doc_bytes = await value.read() if hasattr(value, "read") else value.encode()
         if doc_bytes is None:

@@ -40,7 +40,7 @@ from service.deps import StoreDep, require_memory
 from service.openapi import documented
 from service.problems import Problem
 from service.routes.narrative import Limit, Offset, parse_window
-from service.uploads import _npz
+from service.uploads import read_npz
 
 router = APIRouter(tags=["esec"])
 
@@ -364,7 +364,7 @@ async def read_geometry_upload(request: Request) -> GeometryUpload:
             data = await value.read() if hasattr(value, "read") else value.encode()
             fname = getattr(value, "filename", None) or ""
             if fname.endswith(".npz") or key.endswith(".npz") or key in ("arrays", "npz"):
-                arrays.update(_npz(data, fname or key))
+                arrays.update(read_npz(data, fname or key))
             elif key == "geometry" or fname.endswith(".json"):
                 raw = data
         if raw is None:
