@@ -40,8 +40,8 @@ from tests.browser import (
 )
 
 pytestmark = pytest.mark.browser
-pytest.importorskip("playwright.sync_api")
-rdflib = pytest.importorskip("rdflib")
+import playwright.sync_api  # noqa: E402,F401 - a dev dependency: missing means a broken install
+import rdflib  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT.parent / "shared/data/knowrob_data/logs/robots"

@@ -38,8 +38,7 @@ from tests.browser import (
 from tests.factories import memory_doc
 
 pytestmark = pytest.mark.browser
-pytest.importorskip("playwright.sync_api")
-pytest.importorskip("uvicorn")
+import playwright.sync_api  # noqa: E402,F401 - a dev dependency: missing means a broken install
 
 ROOT = Path(__file__).resolve().parents[1]
 CRAM_LOG = ROOT.parent / "shared/data/knowrob_data/logs/robots/cram/pick-and-place/cram_log.owl"

@@ -402,6 +402,19 @@ SCRIPTS: dict[str, Callable[[_Scene], dict[str, str]]] = {
 }
 
 
+def _body_samples(body: _Body, t: np.ndarray, end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A body's key frames interpolated at the times of `t` within its life span:
+    (times, centres, half-extents)."""
+    kt = np.array([k[0] for k in body.keys])
+    kc = np.array([k[1] for k in body.keys])
+    kh = np.array([k[2] for k in body.keys])
+    t0, t1 = body.span[0], body.span[1] if body.span[1] is not None else end
+    tt = t[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
+    c = np.stack([np.interp(tt, kt, kc[:, a]) for a in range(3)], 1)
+    h = np.stack([np.interp(tt, kt, kh[:, a]) for a in range(3)], 1)
+    return tt, c, h
+
+
 def _tracks(
     st: _Stage, fps: float, noise: float, rng: np.random.Generator, centroid_only: bool
 ) -> tuple[list[GeometryTrack], dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
@@ -409,13 +422,7 @@ def _tracks(
     t = np.arange(0.0, end + 0.5 / fps, 1.0 / fps)
     tracks, clean = [], {}
     for b in st.bodies.values():
-        kt = np.array([k[0] for k in b.keys])
-        kc = np.array([k[1] for k in b.keys])
-        kh = np.array([k[2] for k in b.keys])
-        t0, t1 = b.span[0], b.span[1] if b.span[1] is not None else end
-        tt = t[(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
-        c = np.stack([np.interp(tt, kt, kc[:, a]) for a in range(3)], 1)
-        h = np.stack([np.interp(tt, kt, kh[:, a]) for a in range(3)], 1)
+        tt, c, h = _body_samples(b, t, end)
         clean[b.id] = (tt, c - h, c + h)
         lo = c - h + rng.normal(0, noise, c.shape)
         hi = c + h + rng.normal(0, noise, c.shape)
@@ -528,13 +535,7 @@ def _recording(sc: _Scene, fps: float, rec: Recording, rng, threshold: float):
     clean: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     types: dict[str, str] = {}
     for b in st.bodies.values():
-        kt = np.array([k[0] for k in b.keys])
-        kc = np.array([k[1] for k in b.keys])
-        kh = np.array([k[2] for k in b.keys])
-        t0, t1 = b.span[0], b.span[1] if b.span[1] is not None else end
-        tt = t_all[(t_all >= t0 - 1e-9) & (t_all <= t1 + 1e-9)]
-        c = np.stack([np.interp(tt, kt, kc[:, a]) for a in range(3)], 1)
-        h = np.stack([np.interp(tt, kt, kh[:, a]) for a in range(3)], 1)
+        tt, c, h = _body_samples(b, t_all, end)
         if b.id.startswith("distractor") and rec.moving_distractors:
             c[:, 0] += rec.moving_distractors * np.sin(tt * rng.uniform(0.5, 1.0) + rng.uniform(0, 6))
         clean[b.id], types[b.id] = (tt, c - h, c + h), b.type
