@@ -1,7 +1,18 @@
 """Round trips to MongoDB, counted with pymongo's command monitoring (SecantusDB as the server):
-a pose lookup through a 5-level chain costs one round trip cold (all its buckets in one `find`)
-and none warm, where KnowRob's one-document-per-sample layout asks once per level. Write
-concern and read preference come from the store URL."""
+a pose lookup through a 5-level chain costs ONE round trip cold, its consistency check included
+(one `find` of the buckets of the generation the service's header named: buckets of a generation
+are written before a header names it and deleted only after no header does, so finding them all
+proves the version), and none warm, where KnowRob's one-document-per-sample layout asks once per
+level, warm or cold.
+
+"Warm" means inside one version pin: a `PoseService` serves the revision it was built on. What
+makes another process's write visible is the revision check a caller makes at the start of each
+read (the service does it once per request, `service.state.memory_key`): a warm HTTP lookup is
+that one point read of the header and nothing else. Zero round trips across requests would need
+a change-stream watcher, which learns of a write some time after it committed, so the next read
+through another process could still answer the old version (see docs/SCALING.md).
+
+Write concern and read preference come from the store URL."""
 
 from __future__ import annotations
 
@@ -9,11 +20,15 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
 from pymongo import monitoring
 
 from memories.poses import PoseService
+from memories.store.base import MemoryNotFound, Replaced, reread
 from memories.store.mongo import MongoStore
 from memories.validation import parse_memory
+from service.app import create_app
+from service.config import Settings
 from tests.conftest import MongoServer, fresh_database_name
 
 pytestmark = pytest.mark.mongo
@@ -23,16 +38,13 @@ SECONDS = 120.0
 
 
 class Commands(monitoring.CommandListener):
-    """The names of the commands a client sent (one command = one round trip)."""
+    """The commands a client sent, as (command, collection): one command = one round trip."""
 
     def __init__(self) -> None:
-        self.names: list[str] = []
+        self.sent: list[tuple[str, str]] = []
 
     def started(self, event: monitoring.CommandStartedEvent) -> None:
-        target = event.command.get(event.command_name)
-        # A revision check (the memory's header) is named apart from a data query: main's
-        # consistent reads check the revision around a read so a replace never mixes uploads.
-        self.names.append("revision" if target == "memories" else event.command_name)
+        self.sent.append((event.command_name, str(event.command.get(event.command_name))))
 
     def succeeded(self, event: monitoring.CommandSucceededEvent) -> None:
         pass
@@ -40,11 +52,10 @@ class Commands(monitoring.CommandListener):
     def failed(self, event: monitoring.CommandFailedEvent) -> None:
         pass
 
-    def reset(self) -> list[str]:
-        """The data queries since the last reset; the revision checks are kept in `revisions`."""
-        names, self.names = self.names, []
-        self.revisions = names.count("revision")
-        return [n for n in names if n != "revision"]
+    def reset(self, collections: tuple[str, ...] | None = None) -> list[tuple[str, str]]:
+        """The commands since the last reset (of `collections` only, if given)."""
+        sent, self.sent = self.sent, []
+        return [c for c in sent if collections is None or c[1] in collections]
 
 
 def chain_doc() -> dict:
@@ -72,6 +83,19 @@ def chain_doc() -> dict:
     }
 
 
+#: what a pose lookup reads: headers and buckets (the heartbeat's `owners` / `staging` traffic
+#: runs on its own clock and is no part of a lookup)
+LOOKUP = ("memories", "buckets")
+
+
+def chain_doc_at(x: float) -> dict:
+    """The chain with its root level moved by x along map's x axis (a different version)."""
+    doc = chain_doc()
+    for row in doc["poses"][0]["position"]:
+        row[0] += x
+    return doc
+
+
 @pytest.fixture()
 def monitored(secantus_server: MongoServer) -> Iterator[tuple[MongoStore, Commands]]:
     commands = Commands()
@@ -82,6 +106,17 @@ def monitored(secantus_server: MongoServer) -> Iterator[tuple[MongoStore, Comman
         yield store, commands
     finally:
         store._client.drop_database(store._db.name)
+        store.close()
+
+
+@pytest.fixture()
+def other(monitored: tuple[MongoStore, Commands]) -> Iterator[MongoStore]:
+    """Another store object on the same database: another server process, as far as the
+    monitored one can tell (it shares nothing with it but the server)."""
+    store = MongoStore(monitored[0]._url)
+    try:
+        yield store
+    finally:
         store.close()
 
 
@@ -113,23 +148,72 @@ def knowrob_layout(store: MongoStore, doc: dict):
 def test_a_five_level_lookup_is_one_round_trip_cold_and_none_warm(monitored):
     store, commands = monitored
     service = PoseService(store, "chain")
-    # the frame tree comes from the header (and its generations): header reads only
-    assert commands.reset() == [] and commands.revisions >= 1
+    assert commands.reset(LOOKUP) == [("find", "memories")], "the frame tree: one read of the header"
     t = 61.23
     cold = service.pose("f4", t, "map", "step")
-    assert commands.reset() == ["find"], "every level's bucket in ONE query"
+    assert commands.reset(LOOKUP) == [("find", "buckets")], "every level's bucket and the version check: ONE command"
     warm = service.pose("f4", t + 0.31, "map", "step")
     again = service.pose("f4", t, "map", "linear")
-    assert commands.reset() == [], "warm lookups never touch the server"
+    assert commands.reset(LOOKUP) == [], "warm lookups never touch the server"
     assert cold.position != warm.position and again.time == t
 
     lookup = knowrob_layout(store, chain_doc())
     commands.reset()
     levels = lookup("f4", t)
     assert [d["frame"] for d in levels] == ["f4", "f3", "f2", "f1", "f0"]
-    assert commands.reset() == ["find"] * DEPTH, "KnowRob's layout: one query per level"
+    assert commands.reset(("knowrob_tf",)) == [("find", "knowrob_tf")] * DEPTH, "KnowRob's layout: one per level"
     lookup("f4", t)
-    assert len(commands.reset()) == DEPTH, "and as many again when warm: nothing is cached"
+    assert len(commands.reset(("knowrob_tf",))) == DEPTH, "and as many again when warm: nothing is cached"
+
+
+def test_the_one_cold_round_trip_proves_the_version(monitored, other):
+    """A replace or a delete through another process between the frame tree and the cold lookup:
+    the one `find` finds the buckets of the service's generation gone, so the lookup refuses
+    (`Replaced`) instead of answering from another version, and a fresh service answers the new
+    one. Inside one version pin, warm lookups answer that version without asking (the rule)."""
+    store, commands = monitored
+    t = 61.23
+    service = PoseService(store, "chain")
+    before = service.pose("f0", t, "map").position
+    other.put_memory(parse_memory(chain_doc_at(10.0)), {}, replace=True)
+    commands.reset()
+    assert service.pose("f0", t, "map").position == before, "warm: the pinned version, no command"
+    assert commands.reset(LOOKUP) == []
+    with pytest.raises(Replaced):
+        service.pose("f4", t, "map")  # f4's buckets are not cached: cold
+    assert commands.reset(LOOKUP) == [("find", "buckets")] and service.replaced
+
+    moved = reread(lambda: PoseService(store, "chain").pose("f0", t, "map"))
+    assert moved.position[0] == pytest.approx(before[0] + 10.0)
+
+    fresh = PoseService(store, "chain")
+    assert other.delete_memory("chain")
+    with pytest.raises(Replaced):
+        fresh.pose("f4", t, "map")
+    with pytest.raises(MemoryNotFound):
+        PoseService(store, "chain")
+
+
+def test_a_warm_request_is_one_revision_check_and_sees_the_other_process_write(monitored, other):
+    """Over HTTP a request starts with the memory's revision (a point read of one header field):
+    that check is the whole store traffic of a warm pose request, and it is what makes a replace
+    through another process visible in the very next request."""
+    store, commands = monitored
+    at = {"frame": "f0", "at": 61.23, "relative_to": "map"}
+    with TestClient(create_app(Settings(), store)) as c:
+        first = c.get("/memories/chain/pose", params=at)
+        assert first.status_code == 200, first.text
+        commands.reset()
+        assert c.get("/memories/chain/pose", params=at).json() == first.json()
+        assert commands.reset(LOOKUP) == [("find", "memories")], "warm: the revision check only"
+
+        other.put_memory(parse_memory(chain_doc_at(10.0)), {}, replace=True)
+        moved = c.get("/memories/chain/pose", params=at).json()
+        assert moved["position"][0] == pytest.approx(first.json()["position"][0] + 10.0)
+        sent = commands.reset(LOOKUP)
+        assert sent == [("find", "memories"), ("find", "memories"), ("find", "buckets")], (
+            "cold, new version: revision check, frame tree, one bucket read"
+        )
 
 
 def test_a_batch_over_the_whole_chain_is_one_round_trip(monitored):
@@ -137,7 +221,7 @@ def test_a_batch_over_the_whole_chain_is_one_round_trip(monitored):
     service = PoseService(store, "chain")
     commands.reset()
     path = service.poses("f4", np.linspace(1.0, SECONDS - 1.0, 5_000), "map")
-    assert len(path) == 5_000 and commands.reset() == ["find"]
+    assert len(path) == 5_000 and commands.reset(LOOKUP) == [("find", "buckets")]
 
 
 def test_write_concern_and_read_preference_come_from_the_store_url(secantus_server: MongoServer):

@@ -3,6 +3,7 @@ staleness, bucket boundaries, one bucket per chain level in one store round trip
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -42,19 +43,17 @@ def service(tmp_path: Path, poses: list[dict[str, Any]], memory_id: str = "m") -
     return PoseService(store, memory_id)
 
 
-class CountingStore:
-    """Delegates to a store and records every `read_buckets` call."""
+class CountingReads:
+    """Wraps a service's version reader and records every call (one call = one store read)."""
 
-    def __init__(self, store):
-        self._store = store
+    def __init__(self, ps: PoseService):
+        self._read = ps.snapshot.read
         self.calls: list[list[tuple[str, int, int]]] = []
+        ps.snapshot = dataclasses.replace(ps.snapshot, read=self.read)
 
-    def __getattr__(self, name):
-        return getattr(self._store, name)
-
-    def read_buckets(self, memory_id, refs):
+    def read(self, refs):
         self.calls.append(list(refs))
-        return self._store.read_buckets(memory_id, refs)
+        return self._read(refs)
 
 
 # ----------------------------------------------------------------- KnowRob's own tf cases (step)
@@ -123,8 +122,7 @@ def test_linear_across_a_bucket_boundary_reads_one_bucket(tmp_path):
     pos = np.column_stack([t - T0, np.zeros_like(t), np.zeros_like(t)])
     ps = service(tmp_path, [entry("A", "world", t, pos)])
     assert len(ps.tree.series("A")[0].bucket_t_first) == 2
-    counting = CountingStore(ps.store)
-    ps.store = counting
+    counting = CountingReads(ps)
     ans = ps.pose("A", T0 + 10.0, "world")
     assert np.isclose(ans.position[0], 10.0)
     assert counting.calls == [[("pose", 0, 0)]]
@@ -137,8 +135,7 @@ def test_one_bucket_per_level_in_one_round_trip_and_cached(tmp_path):
         entry(f"L{k}", "world" if k == 0 else f"L{k - 1}", t, np.tile([[0.0, 1.0, 0.0]], (t.size, 1))) for k in range(5)
     ]
     ps = service(tmp_path, chain)
-    counting = CountingStore(ps.store)
-    ps.store = counting
+    counting = CountingReads(ps)
     ans = ps.pose("L4", T0 + 33.33, "world")
     assert np.allclose(ans.position, [0, 5, 0])
     assert len(counting.calls) == 1 and len(counting.calls[0]) == 5

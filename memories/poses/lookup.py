@@ -2,9 +2,10 @@
 
 A lookup resolves the chain of series in force at t from the frame tree (index only), picks for
 each level the one bucket holding the latest sample at or before t, fetches all of them that the
-LRU does not hold in ONE `read_buckets` call, samples each level and composes the chain. Chains
-are memoised per tree epoch, so a warm single lookup is a few bisects, one dict lookup per level
-and float arithmetic.
+LRU does not hold in ONE read of its version (`Store.series_snapshot`: one round trip on MongoDB,
+the version check included), samples each level and composes the chain. Chains are memoised per
+tree epoch, so a warm single lookup is a few bisects, one dict lookup per level and float
+arithmetic.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from memories.poses.errors import PoseError, PoseUnknown, TooManySamples
 from memories.poses.interpolation import bucket_track, check_mode, latest_index, sample, sample_view
 from memories.poses.tf_tree import Chain, FrameTree
 from memories.series import Bucket, SeriesInfo
-from memories.store.base import Replaced, Store
+from memories.store.base import Replaced, Store, VersionGone
 
 CHAIN_MEMO_LIMIT = 4096
 
@@ -115,11 +116,11 @@ class PoseService:
         self.memory_id = memory_id
         #: most samples one trajectory may hold (None: unbounded)
         self.max_samples = max_samples
-        self.revision, infos = store.consistent(
-            memory_id, lambda: (store.revision(memory_id), store.series_index(memory_id, "pose"))
-        )
+        #: the version served: its revision, pose series index and a reader of its buckets only
+        self.snapshot = store.series_snapshot(memory_id, "pose")
+        self.revision = self.snapshot.revision
         self.replaced = False
-        self.tree = FrameTree(infos)
+        self.tree = FrameTree(self.snapshot.infos)
         self.cache = BucketCache(cache_buckets)
         self._chains: dict[tuple[str, str | None, int], Chain] = {}
         self._plans: dict[tuple[str, str | None], Plan] = {}
@@ -127,15 +128,13 @@ class PoseService:
     # ------------------------------------------------------------------ plumbing
     def _fetch(self, refs: list[Ref]) -> list[Bucket]:
         """The buckets of this service's version, or `Replaced` (their refs may name nothing, or
-        other samples, in the version stored now)."""
-        store, memory_id = self.store, self.memory_id
-        revision, buckets = store.consistent(
-            memory_id, lambda: (store.revision(memory_id), store.read_buckets(memory_id, refs))
-        )
-        if revision != self.revision:
+        other samples, in the version stored now). The snapshot's reader proves the version in
+        the same read (one round trip on MongoDB: a `find` of the buckets of its generation)."""
+        try:
+            return self.snapshot.read(refs)
+        except VersionGone as gone:
             self.replaced = True
-            raise Replaced(f"memory {memory_id!r} was replaced while its poses were read")
-        return buckets
+            raise Replaced(f"memory {self.memory_id!r} was replaced while its poses were read") from gone
 
     def chain(self, frame: str, relative_to: str | None, t: float) -> Chain:
         """The chain in force at t, memoised per tree epoch (refusals are not memoised)."""
