@@ -2,11 +2,9 @@
 
 The service runs as `robomemory serve` in its own process (on SecantusDB for MongoDB, the server
 the tests use), with tokens on: writers use a writer token, readers a reader token of the same
-group. For `--seconds` per backend:
-
-* writers upload new memories (each one's id and content known), replace some of their own
-  with a new version, append geometry tracks to some, delete some;
-* readers list memories, read headers, events and actions, run JSON queries.
+group. Writers upload new memories (each one's id and content known), replace some of their own
+with a new version, append geometry tracks to some, delete some; readers list memories, read
+headers, events and actions, run JSON queries.
 
 Every read is checked: a memory is seen whole or not at all (its events all carry one version
 tag, and as many as that version has), never half-ingested. At the end every acknowledged write
@@ -14,22 +12,35 @@ is checked against the store: each memory acknowledged and not deleted is there 
 with the last acknowledged version and every acknowledged geometry track; each deleted one is
 gone. Latencies are per request, over HTTP.
 
-Each backend runs twice in the same process, on a fresh store each time: `serve --workers 1`
-(the baseline) and `serve --workers 2` (two server processes on the one store).
-`<backend>_scaling_2_workers` is the request rate on 2 workers over the rate on 1;
-`scaling_2_workers` is the lowest over the backends run (target >= 1.6 on 2 cores). The clients
-run in this process, on the same machine: on 2 cores they take CPU from the servers, so the
-figure is a floor of what two workers give against clients on other machines.
+How the scaling figure is made trustworthy on a small shared machine:
 
-    python bench/load.py              # 60 s per backend and worker count
+* **Same conditions for both.** `serve --workers 1` (the baseline) and `serve --workers 2` run
+  side by side, each on its own fresh store, and are loaded in alternating slices (1, 2, 2, 1,
+  ...), so a change of the machine's background load during the run hits both alike.
+* **At saturation.** 40 closed-loop clients keep every worker busy; each slice reports the CPU the
+  server processes got (`server_cores`, from their CPU times): about 1.0 for one worker means the
+  baseline is saturated, and a two-worker figure below 2.0 says how many cores were free for it.
+* **A lean load generator.** The clients are threads of this process on keep-alive
+  `http.client` connections (a fraction of httpx's CPU per request); the process runs at a lower
+  priority (nice +10) than the servers, and its CPU share is reported (`client_cores`).
+* **Cost per request.** `<backend>_cpu_per_request_ratio` is the servers' CPU per request on
+  2 workers over that on 1: near 1.0 means a second process adds no contention (no lock
+  serialises them), so whatever scaling is missing is cores the machine did not have free.
+
+`<backend>_scaling_2_workers` is the request rate on 2 workers over the rate on 1;
+`scaling_2_workers` is the lowest over the backends run (target >= 1.6 on 2 free cores).
+
+    python bench/load.py              # both backends, 60 s per backend and worker count
     python bench/load.py --quick      # SQLite only, 10 s per worker count (<= 60 s in all)
 
-Ends with one line of key=value figures per run (stderr), then one with all of them (stdout).
+Ends with one line of key=value figures per deployment (stderr), then one with all of them (stdout).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
 import random
 import subprocess
@@ -38,21 +49,34 @@ import tempfile
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 ROOT = Path(__file__).resolve().parents[1]
 # the repository in place of bench/ on the path: bench/http.py would shadow the standard library's http
 sys.path[0] = str(ROOT)
 
-import httpx  # noqa: E402
+import http.client  # noqa: E402  (after the path fix: bench/http.py shadowed the package)
+
 import numpy as np  # noqa: E402
+import psutil  # noqa: E402
 
 from tests.processes import free_port, stop_process  # noqa: E402
 
 WRITERS, READERS = 8, 32
 EVENTS_BASE = 3  # version v of a memory has EVENTS_BASE + v events, each tagged with v
+CLIENT_NICE = 10  # client threads run this much nicer than the servers
+PROBLEMS = ("errors", "torn_reads", "lost", "duplicated", "resurrected")
+
+
+def yield_to_servers() -> None:
+    """Lower this client thread's priority (Linux schedules threads apart, so a thread's nice
+    value is its own): the servers, started from the main thread, keep theirs."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), os.getpriority(os.PRIO_PROCESS, 0) + CLIENT_NICE)
 
 
 def memory(memory_id: str, version: int) -> dict[str, Any]:
@@ -108,6 +132,75 @@ def memory(memory_id: str, version: int) -> dict[str, Any]:
     }
 
 
+class Response:
+    """What a client needs of an answer: status, body, JSON."""
+
+    def __init__(self, status: int, body: bytes):
+        self.status_code, self.content = status, body
+
+    @property
+    def text(self) -> str:
+        return self.content.decode("utf-8", "replace")
+
+    def json(self) -> Any:
+        return json.loads(self.content)
+
+
+class Client:
+    """One keep-alive HTTP/1.1 connection (the standard library's `http.client`: a fraction of
+    httpx's CPU per request, which matters when the clients share the servers' cores)."""
+
+    def __init__(self, base: str, token: str):
+        url = urlsplit(base)
+        self._address = (url.hostname or "127.0.0.1", url.port or 80)
+        self._headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self._conn: http.client.HTTPConnection | None = None
+
+    def request(self, method: str, path: str, body: Any = None, token: str | None = None) -> Response:
+        headers = dict(self._headers)
+        if token is not None:
+            headers["Authorization"] = f"Bearer {token}"
+        payload = None
+        if body is not None:
+            payload = json.dumps(body).encode()
+            headers["Content-Type"] = "application/json"
+        for attempt in (0, 1):  # a keep-alive connection the server closed meanwhile: once more, anew
+            if self._conn is None:
+                self._conn = http.client.HTTPConnection(*self._address, timeout=120)
+            try:
+                self._conn.request(method, path, body=payload, headers=headers)
+                answer = self._conn.getresponse()
+                return Response(answer.status, answer.read())
+            except (ConnectionError, http.client.HTTPException):
+                self.close()
+                if attempt:
+                    raise
+        raise AssertionError("unreachable")
+
+    def get(self, path: str) -> Response:
+        return self.request("GET", path)
+
+    def post(self, path: str, json: Any) -> Response:
+        return self.request("POST", path, json)
+
+    def delete(self, path: str, token: str) -> Response:
+        return self.request("DELETE", path, token=token)
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+@contextlib.contextmanager
+def client(base: str, token: str) -> Iterator[Client]:
+    c = Client(base, token)
+    try:
+        yield c
+    finally:
+        c.close()
+
+
 @dataclass
 class Ledger:
     """What the service acknowledged, by memory id: the last version, the tracks, deletion."""
@@ -134,7 +227,7 @@ class Stats:
             self.errors.append(what)
 
 
-def timed(stats: Stats, kind: str, call: Any) -> httpx.Response:
+def timed(stats: Stats, kind: str, call: Any) -> Response:
     started = time.perf_counter()
     response = call()
     stats.record(kind, time.perf_counter() - started)
@@ -143,12 +236,13 @@ def timed(stats: Stats, kind: str, call: Any) -> httpx.Response:
     return response
 
 
-def writer(base: str, token: str, admin: str, n: int, stop: float, ledger: Ledger, stats: Stats) -> None:
+def writer(base: str, token: str, admin: str, n: str, stop: float, ledger: Ledger, stats: Stats) -> None:
     """Uploads, replaces and geometry appends with the writer token; deletes need the admin one."""
+    yield_to_servers()
     rng = random.Random(n)
     mine: list[str] = []
     counter = 0
-    with httpx.Client(base_url=base, timeout=120, headers={"Authorization": f"Bearer {token}"}) as http:
+    with client(base, token) as http:
         while time.monotonic() < stop:
             op = rng.random()
             if op < 0.5 or not mine:
@@ -194,11 +288,7 @@ def writer(base: str, token: str, admin: str, n: int, stop: float, ledger: Ledge
                     stats.error(f"geometry {mid}: {r.status_code} {r.text[:200]}")
             else:
                 mid = mine.pop(rng.randrange(len(mine)))
-                r = timed(
-                    stats,
-                    "delete",
-                    lambda mid=mid: http.delete(f"/memories/{mid}", headers={"Authorization": f"Bearer {admin}"}),
-                )
+                r = timed(stats, "delete", lambda mid=mid: http.delete(f"/memories/{mid}", token=admin))
                 if r.status_code == 204:
                     with ledger.lock:
                         ledger.deleted.add(mid)
@@ -214,9 +304,10 @@ def check_events(mid: str, events: list[dict[str, Any]], stats: Stats) -> None:
             stats.torn.append(f"{mid}: {len(events)} events of versions {sorted(map(str, versions))}")
 
 
-def reader(base: str, token: str, n: int, stop: float, ledger: Ledger, stats: Stats) -> None:
-    rng = random.Random(1000 + n)
-    with httpx.Client(base_url=base, timeout=120, headers={"Authorization": f"Bearer {token}"}) as http:
+def reader(base: str, token: str, n: str, stop: float, ledger: Ledger, stats: Stats) -> None:
+    yield_to_servers()
+    rng = random.Random(f"reader {n}")
+    with client(base, token) as http:
         while time.monotonic() < stop:
             with ledger.lock:
                 known = list(ledger.version)
@@ -264,7 +355,7 @@ def reader(base: str, token: str, n: int, stop: float, ledger: Ledger, stats: St
 def verify(base: str, token: str, ledger: Ledger) -> tuple[int, int, int]:
     """(lost, duplicated, resurrected) after the run, against what was acknowledged."""
     lost = duplicated = resurrected = 0
-    with httpx.Client(base_url=base, timeout=120, headers={"Authorization": f"Bearer {token}"}) as http:
+    with client(base, token) as http:
         listed: list[str] = []
         offset = 0
         while True:
@@ -273,7 +364,7 @@ def verify(base: str, token: str, ledger: Ledger) -> tuple[int, int, int]:
             offset += 1000
             if offset >= page["total"]:
                 break
-        counts = defaultdict(int)
+        counts: dict[str, int] = defaultdict(int)
         for mid in listed:
             counts[mid] += 1
         duplicated = sum(1 for n in counts.values() if n > 1)
@@ -303,24 +394,19 @@ def start_mongo(root: Path) -> tuple[subprocess.Popen, str]:
     return proc, f"mongodb://127.0.0.1:{port}/load"
 
 
-def serve(store: str, root: Path, workers: int = 1) -> tuple[subprocess.Popen, str, tuple[str, str], str]:
-    """`robomemory serve --workers N` on `store` with writer, admin and reader tokens:
-    (process, base, (writer, admin), reader)."""
+def make_tokens(store: str) -> tuple[str, str, str]:
+    """Writer, admin and reader tokens of the group `load` (made in place: no CLI start-up)."""
+    from memories import tokens
+    from memories.store import open_store
+
+    with open_store(store) as st:
+        return tuple(tokens.create(st, role, group="load")[1] for role in ("writer", "admin", "reader"))  # type: ignore[return-value]
+
+
+def serve(store: str, root: Path, workers: int) -> tuple[subprocess.Popen, str]:
+    """`robomemory serve --workers N` on `store`, once it answers: (process, base URL)."""
     exe = Path(sys.executable).with_name("robomemory")
     env = {**os.environ, "ROBOMEMORY_RATE_LIMIT": "10000000", "LOG_LEVEL": "warning"}
-
-    def token(role: str) -> str:
-        out = subprocess.run(
-            [str(exe), "token", "create", "--role", role, "--group", "load", "--store", store],
-            capture_output=True,
-            text=True,
-            env=env,
-            check=True,
-            timeout=120,
-        )
-        return out.stdout.strip().splitlines()[-1]
-
-    writer_token, admin_token, reader_token = token("writer"), token("admin"), token("reader")
     port = free_port()
     log = (root / "serve.log").open("wb")
     proc = subprocess.Popen(
@@ -334,106 +420,201 @@ def serve(store: str, root: Path, workers: int = 1) -> tuple[subprocess.Popen, s
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(f"the service exited with {proc.returncode}; see {root / 'serve.log'}")
-        try:
-            if httpx.get(f"{base}/health", timeout=2).status_code == 200:
-                return proc, base, (writer_token, admin_token), reader_token
-        except httpx.HTTPError:
-            pass
+        with contextlib.suppress(OSError, http.client.HTTPException), client(base, "") as c:
+            if c.get("/health").status_code == 200:
+                return proc, base
         time.sleep(0.3)
     raise RuntimeError("the service did not come up")
+
+
+def tree(procs: list[psutil.Process]) -> list[psutil.Process]:
+    """The processes and all their children (the uvicorn supervisor and its workers)."""
+    out = []
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            out += [p, *p.children(recursive=True)]
+    return out
+
+
+def cpu_seconds(procs: list[psutil.Process]) -> float:
+    """User + system CPU seconds of the processes and all their children so far."""
+    total = 0.0
+    for q in tree(procs):
+        with contextlib.suppress(psutil.Error):
+            t = q.cpu_times()
+            total += t.user + t.system
+    return total
+
+
+def runnable_seconds(procs: list[psutil.Process]) -> float:
+    """Seconds the processes' threads spent on a CPU or waiting for one (Linux schedstat): the
+    CPU they asked for. On-CPU time well below it means the machine was busy with others."""
+    total = 0
+    for q in tree(procs):
+        for stat in Path(f"/proc/{q.pid}/task").glob("*/schedstat"):
+            with contextlib.suppress(OSError, ValueError):
+                on_cpu, waiting, _ = stat.read_text().split()
+                total += int(on_cpu) + int(waiting)
+    return total / 1e9
+
+
+@dataclass
+class Deployment:
+    """One service (`workers` processes) on its own store, and what its load slices measured."""
+
+    backend: str
+    workers: int
+    root: Path
+    store: str = ""
+    procs: list[subprocess.Popen] = field(default_factory=list)
+    base: str = ""
+    tokens: tuple[str, str, str] = ("", "", "")
+    ledger: Ledger = field(default_factory=Ledger)
+    stats: Stats = field(default_factory=Stats)
+    elapsed: float = 0.0
+    server_cpu: float = 0.0
+    server_runnable: float = 0.0
+    db_cpu: float = 0.0
+    client_cpu: float = 0.0
+    slices: int = 0
+
+    def start(self) -> None:
+        db = None
+        if self.backend == "mongodb":
+            db, self.store = start_mongo(self.root)
+            self.procs.append(db)
+        else:
+            self.store = str(self.root / "sqlite")
+        self.tokens = make_tokens(self.store)
+        server, self.base = serve(self.store, self.root, self.workers)
+        self.procs.insert(0, server)
+
+    def stop(self) -> None:
+        for proc in self.procs:
+            stop_process(proc)
+
+    def load(self, seconds: float) -> None:
+        """One slice: WRITERS + READERS clients for `seconds`, CPU of servers and clients taken."""
+        writer_token, admin_token, reader_token = self.tokens
+        stop = time.monotonic() + seconds
+        tag = f"{self.slices}"
+        threads = [
+            threading.Thread(
+                target=writer, args=(self.base, writer_token, admin_token, f"{tag}.{i}", stop, self.ledger, self.stats)
+            )
+            for i in range(WRITERS)
+        ]
+        threads += [
+            threading.Thread(target=reader, args=(self.base, reader_token, f"{tag}.{i}", stop, self.ledger, self.stats))
+            for i in range(READERS)
+        ]
+        server, db = psutil.Process(self.procs[0].pid), [psutil.Process(p.pid) for p in self.procs[1:]]
+        cpu0, db0, client0 = cpu_seconds([server]), cpu_seconds(db), time.process_time()
+        runnable0, started = runnable_seconds([server]), time.monotonic()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.elapsed += time.monotonic() - started
+        self.server_cpu += cpu_seconds([server]) - cpu0
+        self.server_runnable += runnable_seconds([server]) - runnable0
+        self.db_cpu += cpu_seconds(db) - db0
+        self.client_cpu += time.process_time() - client0
+        self.slices += 1
+
+    def figures(self) -> dict[str, Any]:
+        lost, duplicated, resurrected = verify(self.base, self.tokens[2], self.ledger)
+        stats, elapsed = self.stats, self.elapsed
+        write_kinds, read_kinds = ("upload", "replace", "geometry", "delete"), ("list", "events", "header", "query")
+        all_writes = [x for k in write_kinds for x in stats.latencies[k]]
+        all_reads = [x for k in read_kinds for x in stats.latencies[k]]
+        requests = len(all_writes) + len(all_reads)
+        for e in stats.errors[:10] + stats.torn[:10]:
+            print(f"  {self.backend} x{self.workers}: {e}", file=sys.stderr)
+        return {
+            "seconds": round(elapsed, 1),
+            "requests_per_s": round(requests / elapsed, 1),
+            "writes_per_s": round(len(all_writes) / elapsed, 1),
+            "reads_per_s": round(len(all_reads) / elapsed, 1),
+            "write_p50_ms": round(percentile(all_writes, 50), 1),
+            "write_p99_ms": round(percentile(all_writes, 99), 1),
+            "read_p50_ms": round(percentile(all_reads, 50), 1),
+            "read_p99_ms": round(percentile(all_reads, 99), 1),
+            "server_cores": round(self.server_cpu / elapsed, 2),
+            "server_wanted_cores": round(self.server_runnable / elapsed, 2),
+            "db_cores": round(self.db_cpu / elapsed, 2),
+            "client_cores": round(self.client_cpu / elapsed, 2),
+            "server_cpu_ms_per_request": round(1000 * self.server_cpu / max(requests, 1), 2),
+            "memories": len(self.ledger.version),
+            "errors": len(stats.errors),
+            "torn_reads": len(stats.torn),
+            "lost": lost,
+            "duplicated": duplicated,
+            "resurrected": resurrected,
+        }
 
 
 def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) * 1000 if values else 0.0
 
 
-def run_backend(name: str, seconds: float, workers: int = 1) -> dict[str, Any]:
+def run_backend(name: str, seconds: float, rounds: int) -> tuple[dict[str, Any], int]:
+    """Workers 1 and 2 side by side, loaded in alternating slices (1 2 2 1 ...) of
+    `seconds / rounds` each: their figures, keyed by backend and workers, and the number of
+    problems (errors, torn reads, lost, duplicated or resurrected memories)."""
     with tempfile.TemporaryDirectory(prefix=f"rm-load-{name}-") as tmp:
-        root = Path(tmp)
-        mongo = None
-        if name == "mongodb":
-            mongo, store = start_mongo(root)
-        else:
-            store = str(root / "sqlite")
-        proc, base, (writer_token, admin_token), reader_token = serve(store, root, workers)
+        deployments = {w: Deployment(name, w, Path(tmp) / f"w{w}") for w in (1, 2)}
         try:
-            ledger, stats = Ledger(), Stats()
-            stop = time.monotonic() + seconds
-            threads = [
-                threading.Thread(target=writer, args=(base, writer_token, admin_token, i, stop, ledger, stats))
-                for i in range(WRITERS)
-            ]
-            threads += [
-                threading.Thread(target=reader, args=(base, reader_token, i, stop, ledger, stats))
-                for i in range(READERS)
-            ]
-            started = time.monotonic()
-            for t in threads:
-                t.start()
-            for t in threads:
-                t.join()
-            elapsed = time.monotonic() - started
-            lost, duplicated, resurrected = verify(base, reader_token, ledger)
+            for d in deployments.values():
+                d.root.mkdir()
+                d.start()
+            order = [w for r in range(rounds) for w in ((1, 2) if r % 2 == 0 else (2, 1))]
+            for w in order:
+                deployments[w].load(seconds / rounds)
+            results = {w: d.figures() for w, d in deployments.items()}
         finally:
-            stop_process(proc)
-            if mongo is not None:
-                stop_process(mongo)
-    writes = sum(len(stats.latencies[k]) for k in ("upload", "replace", "geometry", "delete"))
-    reads = sum(len(stats.latencies[k]) for k in ("list", "events", "header", "query"))
-    all_reads = [x for k in ("list", "events", "header", "query") for x in stats.latencies[k]]
-    all_writes = [x for k in ("upload", "replace", "geometry", "delete") for x in stats.latencies[k]]
-    for e in stats.errors[:10] + stats.torn[:10]:
-        print(f"  {name}: {e}", file=sys.stderr)
-    return {
-        "backend": name,
-        "workers": workers,
-        "seconds": round(elapsed, 1),
-        "requests_per_s": round((writes + reads) / elapsed, 1),
-        "writes_per_s": round(writes / elapsed, 1),
-        "reads_per_s": round(reads / elapsed, 1),
-        "write_p50_ms": round(percentile(all_writes, 50), 1),
-        "write_p99_ms": round(percentile(all_writes, 99), 1),
-        "read_p50_ms": round(percentile(all_reads, 50), 1),
-        "read_p99_ms": round(percentile(all_reads, 99), 1),
-        "memories": len(ledger.version),
-        "errors": len(stats.errors),
-        "torn_reads": len(stats.torn),
-        "lost": lost,
-        "duplicated": duplicated,
-        "resurrected": resurrected,
-    }
+            for d in deployments.values():
+                d.stop()
+    figures: dict[str, Any] = {}
+    for w, result in results.items():
+        print(f"backend={name} workers={w} " + " ".join(f"{k}={v}" for k, v in result.items()), file=sys.stderr)
+        figures.update({f"{name}_w{w}_{k}": v for k, v in result.items()})
+    one, two = results[1], results[2]
+    figures[f"{name}_scaling_2_workers"] = round(two["requests_per_s"] / one["requests_per_s"], 3)
+    figures[f"{name}_cores_ratio"] = round(two["server_cores"] / max(one["server_cores"], 1e-9), 3)
+    figures[f"{name}_cpu_per_request_ratio"] = round(
+        two["server_cpu_ms_per_request"] / max(one["server_cpu_ms_per_request"], 1e-9), 3
+    )
+    problems = sum(r[k] for r in results.values() for k in PROBLEMS)
+    return figures, problems
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="load time per backend and worker count")
+    parser.add_argument("--rounds", type=int, default=6, help="alternating slices per worker count")
     parser.add_argument("--quick", action="store_true", help="SQLite only, 10 s per worker count")
     parser.add_argument("--backend", choices=("sqlite", "mongodb", "both"), default="both")
     args = parser.parse_args()
-    seconds = 10.0 if args.quick else args.seconds
+    seconds, rounds = (10.0, 2) if args.quick else (args.seconds, args.rounds)
     backend = "sqlite" if args.quick and args.backend == "both" else args.backend
     backends = ("sqlite", "mongodb") if backend == "both" else (backend,)
-    results = []
-    figures: dict[str, Any] = {}
+    figures: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2)}
+    problems = 0
     for name in backends:
-        rates = {}
-        for workers in (1, 2):
-            print(
-                f"{name}, {workers} worker(s): {WRITERS} writers, {READERS} readers for {seconds:g} s ...",
-                file=sys.stderr,
-            )
-            result = run_backend(name, seconds, workers)
-            results.append(result)
-            rates[workers] = result["requests_per_s"]
-            print(" ".join(f"{k}={v}" for k, v in result.items()), file=sys.stderr)
-            figures.update({f"{name}_w{workers}_{k}": v for k, v in result.items() if k not in ("backend", "workers")})
-        figures[f"{name}_scaling_2_workers"] = round(rates[2] / rates[1], 3)
+        print(
+            f"{name}: workers 1 and 2, {WRITERS} writers + {READERS} readers, {seconds:g} s each in {rounds} slices",
+            file=sys.stderr,
+        )
+        backend_figures, backend_problems = run_backend(name, seconds, rounds)
+        figures.update(backend_figures)
+        problems += backend_problems
     figures["scaling_2_workers"] = min(figures[f"{n}_scaling_2_workers"] for n in backends)
-    bad = sum(r["errors"] + r["torn_reads"] + r["lost"] + r["duplicated"] + r["resurrected"] for r in results)
-    figures["errors"] = sum(r["errors"] for r in results)
-    figures["problems"] = bad
+    figures["errors"] = sum(figures[f"{n}_w{w}_errors"] for n in backends for w in (1, 2))
+    figures["problems"] = problems
+    figures["load_after"] = round(os.getloadavg()[0], 2)
     print(" ".join(f"{k}={v}" for k, v in figures.items()))
-    sys.exit(1 if bad else 0)
+    sys.exit(1 if problems else 0)
 
 
 if __name__ == "__main__":
