@@ -30,6 +30,7 @@ from memories.validation import parse_memory
 from service.app import create_app
 from service.config import Settings
 from tests.conftest import MongoServer, fresh_database_name
+from tests.factories import memory_doc
 
 pytestmark = pytest.mark.mongo
 DEPTH = 5
@@ -214,6 +215,39 @@ def test_a_warm_request_is_one_revision_check_and_sees_the_other_process_write(m
         assert sent == [("find", "memories"), ("find", "memories"), ("find", "buckets")], (
             "cold, new version: revision check, frame tree, one bucket read"
         )
+
+
+def test_a_consistent_read_pins_every_part_with_two_header_reads(monitored, other):
+    """`consistent` reads the header once before (pinning every generation) and once after (no
+    commit between), not around each part; a replace through another process in the middle
+    makes it read again, so the answer is one version whole."""
+    store, commands = monitored
+    doc = memory_doc("pinned")
+    store.put_memory(parse_memory(doc), {})
+    commands.reset()
+
+    def read() -> tuple:
+        return store.header("pinned"), store.items("pinned", "objects"), store.items("pinned", "events")
+
+    head, objects, events = store.consistent("pinned", read)
+    assert head["name"] == doc["memory"]["name"] and len(events) == len(doc["events"])
+    sent = commands.reset(LOOKUP + ("items_objects", "items_events"))
+    assert sent == [("find", "memories"), ("find", "items_objects"), ("find", "items_events"), ("find", "memories")]
+
+    renamed = memory_doc("pinned")
+    renamed["memory"]["name"] = "the other version"
+    renamed["events"] = renamed["events"][:1]
+    replaced: list[bool] = []
+
+    def racing() -> tuple:
+        objects = store.items("pinned", "objects")
+        if not replaced:  # between two parts of the first attempt
+            other.put_memory(parse_memory(renamed), {}, replace=True)
+            replaced.append(True)
+        return store.header("pinned"), objects, store.items("pinned", "events")
+
+    head, objects, events = store.consistent("pinned", racing)
+    assert head["name"] == "the other version" and len(events) == 1
 
 
 def test_a_batch_over_the_whole_chain_is_one_round_trip(monitored):

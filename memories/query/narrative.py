@@ -182,8 +182,13 @@ def roles_in(items: Iterable[dict[str, Any]]) -> set[str]:
 
 def kept(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> tuple[list, dict]:
     """((kind, item) of `what` matching `sel` in time order, the memory's objects by id): what
-    `select` lists, before the listing rows are built (a page builds only its own). A type
-    neither the ontology nor the memory knows raises `UnknownName`."""
+    `select` lists, before the listing rows are built (a page builds only its own), all of one
+    version (`Store.consistent`). A type neither the ontology nor the memory knows raises
+    `UnknownName`."""
+    return store.consistent(memory_id, lambda: _kept(store, memory_id, what, sel))
+
+
+def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list, dict]:
     objects = {o["id"]: o for o in store.items(memory_id, "objects")}
     types = type_closure(sel.type) if sel.type else None
     # a name the TBox lacks may be a log's own class (`BaseMovement`): matched in Python on

@@ -32,13 +32,16 @@ heartbeat of every open store - settles the records whose writer is gone: its ow
 is missing (closed), its heartbeat is older than `owner_timeout` seconds (a dead host), or it
 ran on this host and its process no longer exists (pid and start time checked, so a killed
 writer is cleaned up by the next heartbeat, not minutes later). Records whose lease (`touched`,
-renewed after every staged batch) is older than `stale_after` seconds are settled as well. A
-write whose lease was taken over aborts before its commit. `recover(full=True)` additionally
-sweeps documents no journal record names (gen not current, or no header at all).
+renewed between staged batches every tenth of `stale_after`, and just before the commit) is
+older than `stale_after` seconds are settled as well. A write whose lease was taken over aborts
+before its commit. `recover(full=True)` additionally sweeps documents no journal record names
+(gen not current, or no header at all).
 
 Readers pin a generation and check afterwards that the header still names it, re-reading when a
 commit moved it meanwhile; so a reader never sees a mixture of two generations, nor the empty
-or partial remains of an old one being deleted.
+or partial remains of an old one being deleted. A consistent read of several parts of one memory
+(`consistent`) pins every generation at once: one header read before it, one after (its commit
+id and revision unchanged: no commit came between), and none around each part.
 
 Outages. Every call runs through `_guarded`: connection failures become `StoreUnavailable`
 (a 503 upstream) after at most `serverSelectionTimeoutMS` (2 s by default, not pymongo's 30 s),
@@ -100,6 +103,7 @@ T = TypeVar("T")
 SERIES = "series"
 GEN_KINDS: tuple[str, ...] = (*KINDS, SERIES)
 STALE_AFTER = 300.0  # seconds without lease renewal before a staging record counts as dead
+RENEW_FRACTION = 0.1  # a staging write renews its lease after this part of `stale_after`
 HEARTBEAT = 5.0  # seconds between an open store's liveness renewals (and recovery passes)
 OWNER_TIMEOUT = 20.0  # seconds without a heartbeat before a writer on another host counts as gone
 DOWN_FOR = 1.0  # seconds calls fail at once after the server was found unreachable
@@ -175,6 +179,7 @@ class _Lease:
     memory: str
     owner: str
     targets: list[tuple[str, str]]  # (kind, gen) pairs that must not survive unless current
+    renewed: float = 0.0  # time.monotonic() of the last renewal
 
 
 class MongoStore(Store):
@@ -212,6 +217,7 @@ class MongoStore(Store):
         self._ready_lock = threading.Lock()
         self._down_until = 0.0
         self._stop = threading.Event()
+        self._local = threading.local()  # per thread: the header documents `consistent` pinned
         try:
             self._check_up()
             self._ensure_ready()
@@ -302,7 +308,7 @@ class MongoStore(Store):
 
     # ------------------------------------------------------------- staging journal
     def _open_lease(self, memory_id: str, gen: str, targets: list[tuple[str, str]]) -> _Lease:
-        lease = _Lease(gen, memory_id, _new_gen(), targets)
+        lease = _Lease(gen, memory_id, _new_gen(), targets, time.monotonic())
         self._staging.insert_one(
             {
                 "_id": gen,
@@ -320,6 +326,14 @@ class MongoStore(Store):
         res = self._staging.update_one({"_id": lease.gen, "owner": lease.owner}, {"$set": {"touched": time.time()}})
         if res.matched_count == 0:
             raise ConcurrentWrite(f"staging of {lease.memory!r} was taken over by recovery")
+        lease.renewed = time.monotonic()
+
+    def _renew_if_due(self, lease: _Lease) -> None:
+        """Renew between staged batches once a part of the lease time has passed (not after every
+        batch: a small upload stages a batch per item kind, a round trip each); the renewal just
+        before the commit is unconditional, and checks the lease was not taken over."""
+        if time.monotonic() - lease.renewed >= self._stale_after * RENEW_FRACTION:
+            self._renew(lease)
 
     def _settle(self, lease: _Lease) -> None:
         """Delete every target generation the header does not name, then drop the journal record."""
@@ -391,7 +405,7 @@ class MongoStore(Store):
     ) -> None:
         for batch in _batches(docs):
             coll.insert_many(batch, ordered=False)
-            self._renew(lease)
+            self._renew_if_due(lease)
 
     def _stage_items(self, lease: _Lease, rows: Sequence[ItemRow]) -> None:
         by_kind: dict[str, list[ItemRow]] = {}
@@ -514,13 +528,63 @@ class MongoStore(Store):
 
     @_guarded
     def revision(self, memory_id: str) -> str | None:
+        pin = self._pin(memory_id)
+        if pin is not None:
+            return str(pin["head"]["revision"])
         doc = self._headers.find_one({"_id": memory_id}, {"head.revision": 1})
         return None if doc is None else doc["head"].get("revision")
 
     @_guarded
     def header(self, memory_id: str) -> dict[str, Any] | None:
+        pin = self._pin(memory_id)
+        if pin is not None:
+            return dict(pin["head"])
         doc = self._headers.find_one({"_id": memory_id}, {"head": 1})
         return None if doc is None else doc["head"]
+
+    @_guarded
+    def consistent(self, memory_id: str, read: Callable[[], T]) -> T:
+        """`read()` of one version with two header reads in all: the one before pins the
+        generations every read of this memory inside uses (on this thread), the one after proves
+        that no commit came between (commit id and revision unchanged); else read again."""
+        pins = self._pins()
+        if memory_id in pins:
+            return read()  # inside an outer consistent read of the memory: it checks
+        for _ in range(READ_ATTEMPTS):
+            doc = self._headers.find_one({"_id": memory_id}, {"rev": 1, "gens": 1, "head": 1})
+            if doc is None:
+                raise MemoryNotFound(memory_id)
+            pins[memory_id] = doc
+            try:
+                out = read()
+            except Exception:
+                # a generation deleted under the read leaves parts missing, which a reader may
+                # trip over before the check: if the header moved, that is the cause
+                if self._unchanged(memory_id, doc):
+                    raise
+                continue
+            finally:
+                del pins[memory_id]
+            if self._unchanged(memory_id, doc):
+                return out
+        raise ConcurrentWrite(f"memory {memory_id!r} kept changing while it was read")
+
+    def _unchanged(self, memory_id: str, doc: Mapping[str, Any]) -> bool:
+        """Whether the header is still the pinned one (no commit since); `MemoryNotFound` if gone."""
+        now = self._headers.find_one({"_id": memory_id}, {"rev": 1, "head.revision": 1})
+        if now is None:
+            raise MemoryNotFound(memory_id)
+        return bool((now["rev"], now["head"].get("revision")) == (doc["rev"], doc["head"].get("revision")))
+
+    def _pins(self) -> dict[str, dict[str, Any]]:
+        pins: dict[str, dict[str, Any]] | None = getattr(self._local, "pins", None)
+        if pins is None:
+            pins = self._local.pins = {}
+        return pins
+
+    def _pin(self, memory_id: str) -> dict[str, Any] | None:
+        """The header document this thread's consistent read of the memory pinned, if any."""
+        return self._pins().get(memory_id)
 
     @_guarded
     def list_headers(self, flt: MemoryFilter, offset: int = 0, limit: int = 50) -> tuple[list[dict[str, Any]], int]:
@@ -571,7 +635,7 @@ class MongoStore(Store):
         the reader is pinned to the series generation the header named, whose documents never
         change; if a later commit has deleted them, missing buckets raise VersionGone (so no
         second look at the header is needed, unlike `read_buckets`)."""
-        doc = self._headers.find_one({"_id": memory_id}, {"head": 1, f"gens.{SERIES}": 1})
+        doc = self._pin(memory_id) or self._headers.find_one({"_id": memory_id}, {"head": 1, f"gens.{SERIES}": 1})
         if doc is None:
             raise MemoryNotFound(memory_id)
         gen = (doc.get("gens") or {}).get(SERIES)
@@ -606,6 +670,10 @@ class MongoStore(Store):
         answer is only returned if its generation was still current after it was read. A header
         gone before or after the read is `MemoryNotFound` (the remains of a deleted memory are
         never an answer); `missing` when the header names no generation of `kind`."""
+        pin = self._pin(memory_id)
+        if pin is not None:  # a consistent read's: it checks the header once, after all its parts
+            gen = (pin.get("gens") or {}).get(kind)
+            return missing if gen is None else read(gen)
         gen = self._current_gen(memory_id, kind)
         for _ in range(READ_ATTEMPTS):
             if gen is None:
@@ -659,7 +727,7 @@ class MongoStore(Store):
     # ----------------------------------------------------------------- helpers
     def _current_gen(self, memory_id: str, kind: str) -> str | None:
         """The generation of `kind` the header names (None: none); `MemoryNotFound` without a header."""
-        head = self._headers.find_one({"_id": memory_id}, {f"gens.{kind}": 1})
+        head = self._pin(memory_id) or self._headers.find_one({"_id": memory_id}, {f"gens.{kind}": 1})
         if head is None:
             raise MemoryNotFound(memory_id)
         gen: str | None = (head.get("gens") or {}).get(kind)

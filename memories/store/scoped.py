@@ -14,16 +14,17 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, TypeVar
 
 from core.model import Derived, Memory
 from memories import series
 from memories.store.base import Access, MemoryFilter, MemoryNotFound, Readable, SeriesSnapshot, Store, StoreError
 
 ACCESS_CACHE = 4096
+T = TypeVar("T")
 
 
 class Forbidden(StoreError):
@@ -105,33 +106,44 @@ class ScopedStore(Store):
         self._access = _cache_for(inner)
 
     # ------------------------------------------------------------------ checks
-    def _stored_access(self, memory_id: str) -> Access | None:
-        """The memory's access (None: no such memory), from the cache while its revision holds."""
+    def _stored(self, memory_id: str) -> tuple[str, Access] | None:
+        """The memory's revision and access (None: no such memory), the access from the cache
+        while that revision holds."""
         revision = self.inner.revision(memory_id)
         if revision is None:
             return None
         cached = self._access.get((memory_id, revision))
         if cached is not None:
-            return cached
+            return revision, cached
         head = self.inner.header(memory_id)
         if head is None:
             return None
         access = Access.of(head)
-        self._access.put((memory_id, head.get("revision") or revision), access)
-        return access
+        revision = head.get("revision") or revision
+        self._access.put((memory_id, revision), access)
+        return revision, access
 
-    def _readable(self, memory_id: str) -> bool:
-        """True when the caller may read the memory, False when there is none; else Forbidden
-        (outside the token's memories whether it exists or not: a scope does not reveal ids)."""
+    def _stored_access(self, memory_id: str) -> Access | None:
+        stored = self._stored(memory_id)
+        return None if stored is None else stored[1]
+
+    def _read_revision(self, memory_id: str) -> str | None:
+        """The memory's revision when the caller may read it, None when there is none; else
+        Forbidden (outside the token's memories whether it exists or not: a scope does not
+        reveal ids)."""
         if self.grant.ids is not None and memory_id not in self.grant.ids:
             raise Forbidden(memory_id, "outside the memories this token may use")
-        access = self._stored_access(memory_id)
-        if access is None:
-            return False
-        why = self.grant.read_refusal(memory_id, access)
+        stored = self._stored(memory_id)
+        if stored is None:
+            return None
+        why = self.grant.read_refusal(memory_id, stored[1])
         if why:
             raise Forbidden(memory_id, why)
-        return True
+        return stored[0]
+
+    def _readable(self, memory_id: str) -> bool:
+        """True when the caller may read the memory, False when there is none; else Forbidden."""
+        return self._read_revision(memory_id) is not None
 
     def _writable(self, memory_id: str) -> Access | None:
         """The stored access of a memory the caller may write (None: a new one); else Forbidden."""
@@ -147,7 +159,7 @@ class ScopedStore(Store):
 
     # ------------------------------------------------------------------ reads
     def revision(self, memory_id: str) -> str | None:
-        return self.inner.revision(memory_id) if self._readable(memory_id) else None
+        return self._read_revision(memory_id)
 
     def header(self, memory_id: str) -> dict[str, Any] | None:
         return self.inner.header(memory_id) if self._readable(memory_id) else None
@@ -184,6 +196,11 @@ class ScopedStore(Store):
         if not self._readable(memory_id):
             raise MemoryNotFound(memory_id)
         return self.inner.memory_and_derived(memory_id)
+
+    def consistent(self, memory_id: str, read: Callable[[], T]) -> T:
+        """The backend's own consistent read (MongoDB pins the memory's generations once for all
+        its parts); every read inside still goes through this view's checks."""
+        return self.inner.consistent(memory_id, read)
 
     def series_index(self, memory_id: str, kind: str | None = None) -> list[series.SeriesInfo]:
         if not self._readable(memory_id):
