@@ -545,6 +545,7 @@ class Deployment:
             "db_cores": round(self.db_cpu / elapsed, 2),
             "client_cores": round(self.client_cpu / elapsed, 2),
             "server_cpu_ms_per_request": round(1000 * self.server_cpu / max(requests, 1), 2),
+            "db_cpu_ms_per_request": round(1000 * self.db_cpu / max(requests, 1), 2),
             "memories": len(self.ledger.version),
             "errors": len(stats.errors),
             "torn_reads": len(stats.torn),
