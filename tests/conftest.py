@@ -8,6 +8,7 @@ import sys
 import time
 import uuid
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,10 +65,12 @@ def wait_for_ping(url: str, proc: subprocess.Popen | None, seconds: float) -> No
             client.close()
 
 
-def secantus_command(port: int, storage: Path, config: Path) -> list[str]:
-    """`--config` on an empty file keeps the server from picking up a stray secantusd.toml."""
+def secantus_command(port: int, storage: Path, config: Path, *, standalone: bool = True) -> list[str]:
+    """`--config` on an empty file keeps the server from picking up a stray secantusd.toml.
+    Without `standalone` the server says it is the primary of a one-node replica set `secantus`
+    (the topology in which pymongo sends read preferences)."""
     exe = Path(sys.executable).with_name("secantusd-py")
-    return [
+    command = [
         str(exe),
         "--config",
         str(config),
@@ -77,30 +80,37 @@ def secantus_command(port: int, storage: Path, config: Path) -> list[str]:
         str(port),
         "--storage-path",
         str(storage),
-        "--standalone",
         "--log-level",
         "WARNING",
     ]
+    return command + ["--standalone"] if standalone else command
 
 
-@pytest.fixture(scope="session")
-def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoServer]:
-    """A SecantusDB server (test-only stand-in for mongod) on a free loopback port."""
+@contextmanager
+def secantus(root: Path, *, standalone: bool = True) -> Iterator[MongoServer]:
+    """A SecantusDB server (test-only stand-in for mongod) on a free loopback port, data in `root`."""
     if not Path(sys.executable).with_name("secantusd-py").exists():
         pytest.fail("secantusd-py not installed: SecantusDB is a dev dependency (`make install`)", pytrace=False)
-    root = tmp_path_factory.mktemp("secantus")
     config = root / "secantusd.toml"
     config.write_text("")
     port = free_port()
     log = (root / "server.log").open("wb")
-    proc = subprocess.Popen(secantus_command(port, root / "data", config), stdout=log, stderr=subprocess.STDOUT)
-    server = MongoServer(f"mongodb://127.0.0.1:{port}")
+    command = secantus_command(port, root / "data", config, standalone=standalone)
+    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    server = MongoServer(f"mongodb://127.0.0.1:{port}", "" if standalone else "?replicaSet=secantus")
     try:
         wait_for_ping(server.url("admin"), proc, SECANTUS_READY_SECONDS)
         yield server
     finally:
         stop_process(proc, grace=5.0)
         log.close()
+
+
+@pytest.fixture(scope="session")
+def secantus_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoServer]:
+    """A standalone SecantusDB server for the session."""
+    with secantus(tmp_path_factory.mktemp("secantus")) as server:
+        yield server
 
 
 @pytest.fixture(scope="session")

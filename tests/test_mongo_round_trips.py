@@ -17,6 +17,8 @@ Write concern and read preference come from the store URL."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,12 +26,12 @@ from fastapi.testclient import TestClient
 from pymongo import monitoring
 
 from memories.poses import PoseService
-from memories.store.base import MemoryNotFound, Replaced, reread
+from memories.store.base import MemoryFilter, MemoryNotFound, Replaced, reread
 from memories.store.mongo import MongoStore
 from memories.validation import parse_memory
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import MongoServer, fresh_database_name, secantus
 from tests.factories import memory_doc
 
 pytestmark = pytest.mark.mongo
@@ -268,6 +270,68 @@ def test_write_concern_and_read_preference_come_from_the_store_url(secantus_serv
             assert coll.write_concern.document == {"w": "majority", "j": True}
         store.put_memory(parse_memory(chain_doc()), {})
         assert store.revision("chain") is not None
+    finally:
+        store._client.drop_database(store._db.name)
+        store.close()
+
+
+class Wire(monitoring.CommandListener):
+    """Every command a client sent, whole (its write concern and read preference included)."""
+
+    def __init__(self) -> None:
+        self.sent: list[dict[str, Any]] = []
+
+    def started(self, event: monitoring.CommandStartedEvent) -> None:
+        self.sent.append({"command": event.command_name, **event.command})
+
+    def succeeded(self, event: monitoring.CommandSucceededEvent) -> None:
+        pass
+
+    def failed(self, event: monitoring.CommandFailedEvent) -> None:
+        pass
+
+    def reset(self) -> list[dict[str, Any]]:
+        sent, self.sent = self.sent, []
+        return sent
+
+
+@pytest.fixture(scope="module")
+def replica_set(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MongoServer]:
+    """SecantusDB as the primary of a one-node replica set: pymongo sends read preferences
+    there (to a standalone server it sends none)."""
+    root: Path = tmp_path_factory.mktemp("secantus-rs")
+    with secantus(root, standalone=False) as server:
+        yield server
+
+
+def test_write_concern_and_read_preference_are_honoured_on_the_wire(replica_set: MongoServer):
+    """Every write carries the URL's write concern; the caller's reads carry its read
+    preference; the write protocol's own reads (the header a commit is guarded by and a settle
+    keeps, the journal, the owners) go to the primary whatever the URL says, since a lagging
+    secondary would make a settle delete the generation just committed."""
+    url = replica_set.url(fresh_database_name()) + "&w=majority&journal=true&readPreference=secondaryPreferred"
+    wire = Wire()
+    store = MongoStore(url, event_listeners=[wire], heartbeat=3600)
+    secondary = {"mode": "secondaryPreferred"}
+    try:
+        wire.reset()
+        store.put_memory(parse_memory(memory_doc("wired")), {})
+        store.put_memory(parse_memory(memory_doc("wired")), {}, replace=True)
+        store.recover(full=True)
+        sent = wire.reset()
+        writes = [c for c in sent if c["command"] in ("insert", "update", "delete")]
+        assert {c["command"] for c in writes} == {"insert", "update", "delete"}
+        assert all(c["writeConcern"] == {"w": "majority", "j": True} for c in writes)
+        protocol_reads = [c for c in sent if c["command"] in ("find", "aggregate")]
+        assert protocol_reads and all("$readPreference" not in c for c in protocol_reads), "primary"
+
+        assert store.revision("wired") is not None
+        assert store.items("wired", "events") and store.list_headers(MemoryFilter())[1] == 1
+        assert store.consistent("wired", lambda: store.items("wired", "objects"))
+        PoseService(store, "wired").pose("r_gripper", 5.0)
+        reads = wire.reset()
+        assert {c["find"] for c in reads if c["command"] == "find"} >= {"memories", "items_events", "buckets"}
+        assert all(c.get("$readPreference") == secondary for c in reads), [c["command"] for c in reads]
     finally:
         store._client.drop_database(store._db.name)
         store.close()

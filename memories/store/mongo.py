@@ -73,6 +73,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import pymongo
+from pymongo import ReadPreference
 from pymongo.collection import Collection as MongoCollection
 from pymongo.errors import ConnectionFailure, DuplicateKeyError, PyMongoError
 
@@ -207,8 +208,14 @@ class MongoStore(Store):
         self._headers = self._db["memories"]
         self._buckets = self._db["buckets"]
         self._docs = self._db["docs"]
-        self._staging = self._db["staging"]
-        self._owners = self._db["owners"]
+        # the write protocol's own reads (the header a commit is guarded by and a settle keeps,
+        # the journal, the owners, the sweep) go to the primary whatever the URL's read
+        # preference: read from a lagging secondary, a settle would delete the generation just
+        # committed, or a recovery take over a live write
+        primary = self._db.with_options(read_preference=ReadPreference.PRIMARY)
+        self._commits = primary["memories"]
+        self._staging = primary["staging"]
+        self._owners = primary["owners"]
         self._stale_after, self._full_recovery = stale_after, full_recovery
         self._owner_timeout, self._down_for = owner_timeout, down_for
         self._process = _new_gen()
@@ -337,7 +344,7 @@ class MongoStore(Store):
 
     def _settle(self, lease: _Lease) -> None:
         """Delete every target generation the header does not name, then drop the journal record."""
-        head = self._headers.find_one({"_id": lease.memory}, {"gens": 1})
+        head = self._commits.find_one({"_id": lease.memory}, {"gens": 1})
         current = (head or {}).get("gens") or {}
         for kind, gen in lease.targets:
             if current.get(kind) != gen:
@@ -386,9 +393,12 @@ class MongoStore(Store):
 
         Order matters: documents are listed before the journal is read, so any staging document
         seen belongs to a journal record that still exists or to a write that has settled."""
-        groups = {kind: self._gen_groups(self._coll(kind)) for kind in GEN_KINDS}
+        groups = {
+            kind: self._gen_groups(self._coll(kind).with_options(read_preference=ReadPreference.PRIMARY))
+            for kind in GEN_KINDS
+        }
         journaled = {(t["kind"], t["gen"]) for rec in self._staging.find() for t in rec["targets"]}
-        current = {h["_id"]: h.get("gens") or {} for h in self._headers.find({}, {"gens": 1})}
+        current = {h["_id"]: h.get("gens") or {} for h in self._commits.find({}, {"gens": 1})}
         for kind, pairs in groups.items():
             for memory_id, gen in pairs:
                 if (kind, gen) not in journaled and current.get(memory_id, {}).get(kind) != gen:
@@ -443,7 +453,7 @@ class MongoStore(Store):
         access: Access | None = None,
     ) -> None:
         _check_kinds(derived, DERIVED_KINDS)
-        old = self._headers.find_one({"_id": memory.id}, {"rev": 1, "gens": 1, "head.revision": 1, "head.access": 1})
+        old = self._commits.find_one({"_id": memory.id}, {"rev": 1, "gens": 1, "head.revision": 1, "head.access": 1})
         _check_revision(memory.id, old, expected_revision)
         if old is not None and not replace:
             raise MemoryExists(memory.id)
@@ -462,10 +472,10 @@ class MongoStore(Store):
         def commit() -> None:
             if old is None:
                 try:
-                    self._headers.insert_one(header)
+                    self._commits.insert_one(header)
                 except DuplicateKeyError as e:
                     raise MemoryExists(memory.id) from e
-            elif self._headers.replace_one({"_id": memory.id, "rev": old["rev"]}, header).matched_count == 0:
+            elif self._commits.replace_one({"_id": memory.id, "rev": old["rev"]}, header).matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory.id!r} changed during the upload")
 
         self._write(lease, stage, commit)
@@ -473,7 +483,7 @@ class MongoStore(Store):
     @_guarded
     def replace_derived(self, memory_id: str, derived: Derived, *, expected_revision: str | None = None) -> None:
         _check_kinds(derived, DERIVED_KINDS)
-        old = self._headers.find_one({"_id": memory_id}, {"rev": 1, "gens": 1, "head.revision": 1})
+        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1, "head.revision": 1})
         _check_revision(memory_id, old, expected_revision)
         if old is None:
             raise MemoryNotFound(memory_id)
@@ -489,7 +499,7 @@ class MongoStore(Store):
         update["head.revision"] = new_revision()
 
         def commit() -> None:
-            res = self._headers.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})
+            res = self._commits.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})
             if res.matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while its derived items were replaced")
 
@@ -497,13 +507,13 @@ class MongoStore(Store):
 
     @_guarded
     def delete_memory(self, memory_id: str) -> bool:
-        old = self._headers.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
+        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
         if old is None:
             return False
         lease = self._open_lease(memory_id, _new_gen(), list(old["gens"].items()))
 
         def commit() -> None:
-            if self._headers.delete_one({"_id": memory_id, "rev": old["rev"]}).deleted_count == 0:
+            if self._commits.delete_one({"_id": memory_id, "rev": old["rev"]}).deleted_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while it was deleted")
 
         self._write(lease, lambda lease: None, commit)
@@ -515,7 +525,7 @@ class MongoStore(Store):
         way); indexes are made at every start-up."""
         done = []
         missing = {"head.access": {"$exists": False}}
-        n = self._headers.update_many(missing, {"$set": {"head.access": Access().as_dict()}}).modified_count
+        n = self._commits.update_many(missing, {"$set": {"head.access": Access().as_dict()}}).modified_count
         if n:
             done.append(f"access written into {n} memory headers")
         return done
@@ -523,7 +533,7 @@ class MongoStore(Store):
     @_guarded
     def set_access(self, memory_id: str, access: Access) -> None:
         update = {"$set": {"head.access": access.as_dict(), "head.revision": new_revision()}}
-        if self._headers.update_one({"_id": memory_id}, update).matched_count == 0:
+        if self._commits.update_one({"_id": memory_id}, update).matched_count == 0:
             raise MemoryNotFound(memory_id)
 
     @_guarded
