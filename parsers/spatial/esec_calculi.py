@@ -7,10 +7,15 @@ builder reads the code arrays they leave in the context (`ctx["touching"]`, `ctx
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 from parsers.spatial import dynamic as _dynamic
 from parsers.spatial import static as _static
 from parsers.spatial import touching as _touching
 from parsers.spatial.calculus import Calculus, Context, Holds, Symbol
+from parsers.spatial.pairs import Boxes, Pairs, frames_last
 from parsers.spatial.vocab import DYNAMIC, NAMES
 
 
@@ -18,22 +23,45 @@ def _symbols(codes: tuple[str, ...], symmetric: bool = False) -> tuple[Symbol, .
     return tuple(Symbol(c, NAMES[c], symmetric) for c in codes)
 
 
+@dataclass(frozen=True)
+class PairRows:
+    """What the ESEC calculi share, in the pair-row layout (`parsers.spatial.pairs`): the
+    boxes of both sides of every pair, their per-axis separation (3, 1, Q, F), and the pairs'
+    touching codes, centroid distances and neighbourhood (1, Q, F)."""
+
+    pairs: Pairs
+    a: Boxes
+    b: Boxes
+    separation: np.ndarray
+    touching: np.ndarray
+    distance: np.ndarray
+    neighbours: np.ndarray
+
+
 def touching_relations(ctx: Context) -> Holds:
     scene, tol = ctx["scene"], ctx["tol"]
-    gap = _touching.aabb_gap(scene.lo, scene.hi)
-    ctx["gap"] = gap
-    ctx["touching"] = _touching.touching(scene, tol, ctx.get("contacts", ()), gap)
-    dist = _dynamic.pair_distance(scene.centre)
-    ctx["distance"] = dist
-    ctx["neighbours"] = (dist <= tol.neighbour) | (ctx["touching"] == _touching.T)
+    pairs = Pairs.of(len(scene.ids))
+    a, b = Boxes.of_pairs(scene.lo, scene.hi, pairs)
+    sep = _touching.box_separation(a.lo, a.hi, b.lo, b.hi)
+    touch = _touching.touching_rows(scene, tol, ctx.get("contacts", ()), pairs, _touching.gap_rows(sep))
+    centre = frames_last(scene.centre)
+    dist = _dynamic.pair_distance(pairs.first(centre) - pairs.second(centre))
+    near = (dist <= tol.neighbour) | (touch == _touching.T)
+    ctx["pair_rows"] = PairRows(pairs, a, b, sep, touch, dist, near)
+    ctx["touching"] = pairs.full(touch, _touching.A)
+    present = frames_last(scene.present)  # an object is its own neighbour at distance 0 while present
+    ctx["distance"] = pairs.full(dist, np.where(present, 0.0, np.nan))
+    ctx["neighbours"] = pairs.full(near, present)
     return {"T": ctx["touching"] == _touching.T}
 
 
 def static_relations(ctx: Context) -> Holds:
-    scene = ctx["scene"]
-    codes, holds = _static.main_relation(scene.lo, scene.hi, ctx["touching"], ctx["neighbours"], ctx["tol"])
-    ctx["static"], ctx["static_holds"] = codes, holds
-    return holds
+    rows: PairRows = ctx["pair_rows"]
+    codes, holds = _static.main_relation(rows.a, rows.b, rows.separation, rows.touching, rows.neighbours, ctx["tol"])
+    ctx["static"] = rows.pairs.full(codes, _static.CODE["A"])
+    full = {name: rows.pairs.full(mask, False) for name, mask in holds.items()}
+    ctx["static_holds"] = full
+    return full
 
 
 def between_relations(ctx: Context) -> Holds:
@@ -45,10 +73,11 @@ def between_relations(ctx: Context) -> Holds:
 
 
 def dynamic_relations(ctx: Context) -> Holds:
-    scene = ctx["scene"]
-    ctx["dynamic"] = _dynamic.dynamic(
-        scene.centre, scene.t, ctx["touching"], ctx["neighbours"], ctx["tol"], scene.fps, ctx.get("distance")
+    scene, rows = ctx["scene"], ctx["pair_rows"]
+    codes = _dynamic.dynamic(
+        scene.centre, scene.t, rows.touching, rows.neighbours, rows.distance, rows.pairs, ctx["tol"], scene.fps
     )
+    ctx["dynamic"] = rows.pairs.full(codes, _dynamic.CODE["A"])
     return {sym: ctx["dynamic"] == k for k, sym in enumerate(DYNAMIC) if k}
 
 

@@ -1,4 +1,5 @@
-"""Static spatial relations from AABBs (ESEC paper, Sec. III-C), vectorised over frames and pairs.
+"""Static spatial relations from AABBs (ESEC paper, Sec. III-C), vectorised over frames and pairs
+(in the pair-row layout of `parsers.spatial.pairs`).
 
 Axes are canonical: x right (+), y down (+, so Above is -y), z front (+). For subject i and
 object j each directional relation needs its inequality on its own axis and box overlap on the
@@ -10,10 +11,9 @@ another's and whose bottom is below the other's top is inside it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
+from parsers.spatial.pairs import Boxes, both_orders, first_max_axis
 from parsers.spatial.tolerances import Tolerances
 from parsers.spatial.vocab import STATIC
 
@@ -23,39 +23,39 @@ AXIS_RELATIONS = {0: ("R", "L"), 1: ("Be", "Ab"), 2: ("F", "Ba")}
 LATERAL = ("R", "L", "F", "Ba")
 
 
-def _pairwise(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Subject arrays broadcast on axis 1, object arrays on axis 2: (F, N, 1, 3), (F, 1, N, 3)."""
-    return lo[:, :, None, :], hi[:, :, None, :], lo[:, None, :, :], hi[:, None, :, :]
-
-
-def _axis_first(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Axis-first pairwise views (3, F, N, 1) and (3, F, 1, N) of contiguous per-axis arrays:
-    every per-axis operation then reads contiguous memory instead of a stride-3 slice."""
-    lo_t, hi_t = np.ascontiguousarray(np.moveaxis(lo, -1, 0)), np.ascontiguousarray(np.moveaxis(hi, -1, 0))
-    return lo_t[..., :, None], hi_t[..., :, None], lo_t[..., None, :], hi_t[..., None, :]
-
-
 def _others(per_axis: np.ndarray) -> np.ndarray:
-    """For each axis a, the product (or AND) of the two other axes' values, (3, F, N, N)."""
+    """For each axis a, the product (or AND) of the two other axes' values, (3, ...)."""
     return np.stack([per_axis[1] * per_axis[2], per_axis[0] * per_axis[2], per_axis[0] * per_axis[1]])
 
 
-def directional_axes(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per axis (3, F, N, N): the "+" relation holds (R, Be, F), the "-" one holds (L, Ab, Ba),
-    and the shadow (overlap area of the facing rectangles, the two other axes)."""
-    li, hi_, lj, hj = _axis_first(lo, hi)
-    others = _others((li <= hj) & (lj <= hi_))  # no exception condition on the other axes
-    shadow = _others(np.maximum(np.minimum(hi_, hj) - np.maximum(li, lj), 0.0))
-    return (hi_ > hj) & others, (li < lj) & others, shadow
+def overlap_length(a: Boxes, b: Boxes) -> np.ndarray:
+    """Per axis, the length of the overlap of the two boxes' extents (0 when apart)."""
+    arr: np.ndarray = np.maximum(np.minimum(a.hi, b.hi) - np.maximum(a.lo, b.lo), 0.0)
+    return arr
 
 
-def inside(lo: np.ndarray, hi: np.ndarray, tol: Tolerances) -> np.ndarray:
-    """In(i, j): i's footprint (x, z) within j's and i's bottom below j's top by > contact."""
-    li, hi_, lj, hj = _pairwise(lo, hi)
-    foot = np.all((li[..., [0, 2]] >= lj[..., [0, 2]]) & (hi_[..., [0, 2]] <= hj[..., [0, 2]]), -1)
-    sunk = (hi_[..., 1] > lj[..., 1] + tol.contact) & (hi_[..., 1] <= hj[..., 1] + tol.contact)
+def directional_axes(a: Boxes, b: Boxes, sep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per axis, for both orders of every pair (3, 2, Q, F): the "+" relation holds (R, Be, F),
+    the "-" one holds (L, Ab, Ba); and the shadow (overlap area of the facing rectangles, the
+    two other axes; symmetric, (3, 1, Q, F)). `sep` is the pairs' `box_separation`."""
+    others = _others(sep <= 0.0)  # the exception condition: overlap on the two other axes
+    shadow = _others(overlap_length(a, b))
+    plus = both_orders(lambda s, o: s.hi > o.hi, a, b) & others
+    minus = both_orders(lambda s, o: s.lo < o.lo, a, b) & others
+    return plus, minus, shadow
+
+
+def _inside(s: Boxes, o: Boxes, contact: float) -> np.ndarray:
+    """In(s, o): s's footprint (x, z) within o's and s's bottom below o's top by > contact."""
+    foot = (s.lo[0] >= o.lo[0]) & (s.hi[0] <= o.hi[0]) & (s.lo[2] >= o.lo[2]) & (s.hi[2] <= o.hi[2])
+    sunk = (s.hi[1] > o.lo[1] + contact) & (s.hi[1] <= o.hi[1] + contact)
     held: np.ndarray = foot & sunk
     return held
+
+
+def inside(a: Boxes, b: Boxes, tol: Tolerances) -> np.ndarray:
+    """In for both orders of every pair, (2, Q, F)."""
+    return both_orders(lambda s, o: _inside(s, o, tol.contact), a, b)
 
 
 def between(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -84,63 +84,87 @@ def between(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return out
 
 
-#: ESEC codes of each axis' "+" and "-" relation, indexed by axis
-PLUS_CODES = np.array([CODE[p] for p, _ in AXIS_RELATIONS.values()], np.int8)
-MINUS_CODES = np.array([CODE[m] for _, m in AXIS_RELATIONS.values()], np.int8)
+def code_table(merge_around: bool) -> np.ndarray:
+    """The code of a main relation by (touching, axis, toward "+"), flattened: the axis' "+"
+    or "-" relation; touching turns Above / Below into Top / Bottom; with `merge_around` the
+    lateral relations are Around. Looking codes up in it replaces a pass over the arrays per rule."""
+    table = np.zeros((2, 3, 2), np.int8)
+    for touch in (0, 1):
+        for ax, (pn, mn) in AXIS_RELATIONS.items():
+            for toward_plus, name in ((0, mn), (1, pn)):
+                if touch:
+                    name = {"Ab": "To", "Be": "Bo"}.get(name, name)
+                if merge_around and name in LATERAL:
+                    name = "Ar"
+                table[touch, ax, toward_plus] = CODE[name]
+    return table.ravel()
 
 
-def main_axis(
-    plus: np.ndarray, minus: np.ndarray, shadow: np.ndarray, sep: Callable[[], np.ndarray], fallback: bool
-) -> np.ndarray:
-    """Axis (F, N, N) of the main relation: the holding relation with the largest shadow; when
+def first_max_held(held: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """Per entry, the first axis with the largest `value` among the axes where `held`, 0 where
+    none is: `argmax(where(held, value, 0), 0)` for positive values, without materialising the
+    masked scores (`value` is symmetric, (3, 1, Q, F); `held` ordered, (3, 2, Q, F)).
+
+    An axis beats every earlier held axis when its value is strictly larger, so the answer is
+    the last axis that does."""
+    axis = np.zeros(held.shape[1:], np.uint8)
+    for k in range(1, held.shape[0]):
+        wins = held[k].copy()
+        for m in range(k):
+            wins &= ~held[m] | (value[k] > value[m])
+        axis[wins] = k
+    return axis
+
+
+def pick_flag(axis: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """flags[axis[...], ...] as 0/1 for boolean flags of the three axes (3, ...): they are packed
+    into the bits of one byte, so picking one is a shift instead of a gather."""
+    packed = flags[0].view(np.uint8) | (flags[1].view(np.uint8) << 1) | (flags[2].view(np.uint8) << 2)
+    bit: np.ndarray = (packed >> axis) & 1
+    return bit
+
+
+def main_axis(plus: np.ndarray, minus: np.ndarray, shadow: np.ndarray, sep: np.ndarray, fallback: bool) -> np.ndarray:
+    """Axis (2, Q, F) of the main relation: the holding relation with the largest shadow; when
     none holds, the axis along which the boxes are most separated (if `fallback`)."""
-    score = np.where(plus | minus, shadow + 1.0, 0.0)
+    holding = plus | minus
+    axis = first_max_held(holding, shadow + 1.0)  # + 1 as the per-pair reference scores it
     if fallback:
         # No AABB rule holds (e.g. diagonal neighbours, centroid-only tracks): the axis along
         # which the boxes are most separated decides, so every neighbour pair has a relation.
-        gap = sep()
-        none = score.max(0) == 0.0
-        score = np.where(none, 1.0 + (gap == gap.max(0)), score)
-    axis: np.ndarray = score.argmax(0)
+        axis = np.where(holding.any(0), axis, first_max_axis(sep).view(np.uint8))
     return axis
 
 
 def main_relation(
-    lo: np.ndarray, hi: np.ndarray, touching: np.ndarray, neighbours: np.ndarray, tol: Tolerances
+    a: Boxes, b: Boxes, sep: np.ndarray, touching: np.ndarray, neighbours: np.ndarray, tol: Tolerances
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """ESEC static code per (F, N, N) plus every relation that holds (for interval streams).
+    """ESEC static code of both orders of every pair, (2, Q, F), plus every relation that holds
+    (for interval streams), in the pair-row layout of `parsers.spatial.pairs`.
 
-    Everything is evaluated at once on axis-first (3, F, N, N) arrays; the main axis is then
-    gathered per pair and frame, so there is no Python loop over pairs, frames or axes."""
-    plus, minus, shadow = directional_axes(lo, hi)
-    li, hi_, lj, hj = _axis_first(lo, hi)
-    axis = main_axis(plus, minus, shadow, lambda: np.maximum(lj - hi_, li - hj), tol.fallback_static)
-    pick = axis[None]
-    offset = np.take_along_axis((li + hi_) - (lj + hj), pick, 0)[0]  # 2 x centre difference
-    p = np.take_along_axis(plus, pick, 0)[0]
-    m = np.take_along_axis(minus, pick, 0)[0]
+    `sep` is the pairs' `box_separation`, `touching` and `neighbours` their (1, Q, F) rows.
+    Everything is evaluated at once on (3, K, Q, F) arrays; the main axis is then picked per
+    pair and frame, so there is no Python loop over pairs, frames or axes."""
+    plus, minus, shadow = directional_axes(a, b, sep)
+    axis = main_axis(plus, minus, shadow, sep, tol.fallback_static)
+    twice_a, twice_b = a.lo + a.hi, b.lo + b.hi  # twice the centres: which is further to "+"
+    positive = np.concatenate([twice_a > twice_b, twice_b > twice_a], axis=1)
     # only one of the two holds -> that one; both or neither -> the sign of the centre offset
-    pick_plus = (p & ~m) | (~(m & ~p) & (offset > 0))
-    codes = np.where(pick_plus, PLUS_CODES[axis], MINUS_CODES[axis])
+    toward_plus = pick_flag(axis, np.where(plus ^ minus, plus, positive))
+    touch = touching == 2
+    codes = code_table(tol.merge_around).take(touch.view(np.uint8) * 6 + axis * 2 + toward_plus)
     holds: dict[str, np.ndarray] = {}
     for ax, (pn, mn) in AXIS_RELATIONS.items():
         holds[pn], holds[mn] = plus[ax], minus[ax]
-    touch = touching == 2
     holds["To"] = holds["Ab"] & touch
     holds["Bo"] = holds["Be"] & touch
-    holds["In"] = inside(lo, hi, tol)
-    holds["Sa"] = np.swapaxes(holds["In"], 1, 2)
+    holds["In"] = inside(a, b, tol)
+    holds["Sa"] = holds["In"][::-1]
     holds["Ar"] = holds["R"] | holds["L"] | holds["F"] | holds["Ba"]
-    codes[(codes == CODE["Ab"]) & touch] = CODE["To"]
-    codes[(codes == CODE["Be"]) & touch] = CODE["Bo"]
-    codes[holds["In"]] = CODE["In"]
-    codes[holds["Sa"]] = CODE["Sa"]
-    if tol.merge_around:
-        lateral = np.zeros(len(STATIC), bool)
-        lateral[[CODE[s] for s in LATERAL]] = True
-        codes[lateral[codes]] = CODE["Ar"]
+    codes = np.where(holds["In"], np.int8(CODE["In"]), codes)
+    codes = np.where(holds["Sa"], np.int8(CODE["Sa"]), codes)
     valid = neighbours & (touching > 0)
-    codes[~valid] = CODE["A"]
+    codes = np.where(valid, codes, np.int8(CODE["A"]))
     for name in holds:
         holds[name] = holds[name] & valid
     return codes, holds

@@ -12,16 +12,31 @@ from typing import Any
 
 import numpy as np
 
+from parsers.spatial.pairs import Boxes, Pairs, frames_last
 from parsers.spatial.timeline import EPS, Scene
 from parsers.spatial.tolerances import Tolerances
 
 A, N, T = 0, 1, 2
 
 
+def box_separation(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Per axis, how far apart boxes a and b are: positive a gap, negative an overlap depth.
+    Symmetric in a and b; the boxes overlap on an axis exactly where it is <= 0."""
+    sep: np.ndarray = np.maximum(lo_b - hi_a, lo_a - hi_b)
+    return sep
+
+
 def aabb_gap(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Euclidean gap between boxes, (F, N, 3) x 2 -> (F, N, N); 0 when they overlap."""
-    sep = np.maximum(lo[:, None, :, :] - hi[:, :, None, :], lo[:, :, None, :] - hi[:, None, :, :])
+    sep = box_separation(lo[:, :, None, :], hi[:, :, None, :], lo[:, None, :, :], hi[:, None, :, :])
     gap: np.ndarray = np.sqrt(np.square(np.maximum(sep, 0.0)).sum(-1))
+    return gap
+
+
+def gap_rows(sep: np.ndarray) -> np.ndarray:
+    """The Euclidean gap from a per-axis `box_separation` of pair rows, (3, ...) -> (...)."""
+    out = np.square(np.maximum(sep, 0.0))
+    gap: np.ndarray = np.sqrt(out[0] + out[1] + out[2])
     return gap
 
 
@@ -34,8 +49,9 @@ def _cloud_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.min(np.asarray(pa.compute_point_cloud_distance(pb))))
 
 
-def refine_with_clouds(scene: Scene, gap: np.ndarray, tol: Tolerances) -> np.ndarray:
-    """Replace the box gap by the cloud distance where both clouds exist and boxes are close.
+def refine_with_clouds(scene: Scene, gap: np.ndarray, tol: Tolerances, pairs: Pairs) -> np.ndarray:
+    """Replace the box gap (pair rows, (1, Q, F)) by the cloud distance where both clouds
+    exist and boxes are close.
 
     The box gap never exceeds the cloud distance, so pairs whose boxes are already farther
     than the contact threshold need no KD-tree query at all.
@@ -46,12 +62,12 @@ def refine_with_clouds(scene: Scene, gap: np.ndarray, tol: Tolerances) -> np.nda
     objs = sorted(scene.clouds)
     for a_pos, i in enumerate(objs):
         for j in objs[a_pos + 1 :]:
-            frames = np.flatnonzero(gap[:, i, j] <= tol.contact)
+            row = gap[0, pairs.row(i, j)]
             ci, cj = scene.clouds[i], scene.clouds[j]
-            for f in frames:
+            for f in np.flatnonzero(row <= tol.contact):
                 pi, pj = ci[f], cj[f]
                 if pi is not None and pj is not None and len(pi) and len(pj):
-                    gap[f, i, j] = gap[f, j, i] = _cloud_distance(pi, pj)
+                    row[f] = _cloud_distance(pi, pj)
     return gap
 
 
@@ -173,22 +189,24 @@ def contact_override(
     }
 
 
-def touching(
-    scene: Scene,
-    tol: Tolerances,
-    contacts: Iterable[Mapping[str, Any]] = (),
-    gap: np.ndarray | None = None,
+def touching_rows(
+    scene: Scene, tol: Tolerances, contacts: Iterable[Mapping[str, Any]], pairs: Pairs, gap: np.ndarray
 ) -> np.ndarray:
-    """Codes A/N/T, (F, N, N), symmetric; the diagonal is A."""
-    gap = aabb_gap(scene.lo, scene.hi) if gap is None else gap
-    gap = refine_with_clouds(scene, gap, tol)
-    boxed = scene.has_box[:, :, None] & scene.has_box[:, None, :]
-    touch = boxed & (gap <= tol.contact)
+    """Codes A/N/T per pair row, (1, Q, F), from the pairs' box gap `gap_rows` (1, Q, F)."""
+    gap = refine_with_clouds(scene, gap, tol, pairs)
+    has_box = frames_last(scene.has_box)
+    touch = pairs.first(has_box) & pairs.second(has_box) & (gap <= tol.contact)
     for (i, j), m in contact_override(scene, contacts, tol).items():
-        touch[:, i, j] = touch[:, j, i] = m
-    present = scene.present
-    both = present[:, :, None] & present[:, None, :]
-    codes = np.where(both, np.where(touch, T, N), A).astype(np.int8)
-    idx = np.arange(len(scene.ids))
-    codes[:, idx, idx] = A
+        touch[0, pairs.row(i, j)] = m
+    present = frames_last(scene.present)
+    both = pairs.first(present) & pairs.second(present)
+    codes: np.ndarray = np.where(both, np.where(touch, T, N), A).astype(np.int8)
     return codes
+
+
+def touching(scene: Scene, tol: Tolerances, contacts: Iterable[Mapping[str, Any]] = ()) -> np.ndarray:
+    """Codes A/N/T, (F, N, N), symmetric; the diagonal is A."""
+    pairs = Pairs.of(len(scene.ids))
+    a, b = Boxes.of_pairs(scene.lo, scene.hi, pairs)
+    gap = gap_rows(box_separation(a.lo, a.hi, b.lo, b.hi))
+    return pairs.full(touching_rows(scene, tol, contacts, pairs, gap), A)
