@@ -17,7 +17,6 @@ which online prediction settles on the right class, for held-out chains.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -41,6 +40,7 @@ from parsers.spatial.streams import relation_arrays  # noqa: E402
 from parsers.spatial.timeline import Scene  # noqa: E402
 from parsers.spatial.tolerances import DEFAULT  # noqa: E402
 from parsers.spatial.vocab import DYNAMIC, STATIC  # noqa: E402
+from tests.esec_reference import loop_relations  # noqa: E402
 
 
 def random_scene(n_obj: int, n_frames: int, rng: np.random.Generator, points: int = 0) -> Scene:
@@ -57,71 +57,6 @@ def random_scene(n_obj: int, n_frames: int, rng: np.random.Generator, points: in
         for n in range(n_obj):
             clouds[n] = [centre[f, n] + unit * half[n] for f in range(n_frames)]
     return Scene([f"o{k}" for k in range(n_obj)], t, lo, hi, np.ones((n_frames, n_obj), bool), clouds)
-
-
-def loop_relations(scene: Scene, frames: range) -> list[tuple[str, str, str]]:
-    """The per-pair Python loop baseline: same rules, one frame and one pair at a time."""
-    tol = DEFAULT
-    theta = tol.frames_for(tol.theta_frames, scene.fps)
-    n = len(scene.ids)
-    out = []
-    for f in frames:
-        for i in range(n):
-            for j in range(n):
-                if i == j:
-                    continue
-                out.append(_pair(scene, f, i, j, theta, tol))
-    return out
-
-
-def _pair(scene, f, i, j, theta, tol):
-    lo, hi = scene.lo, scene.hi
-
-    def gap(g):
-        s = 0.0
-        for a in range(3):
-            d = max(lo[g, j, a] - hi[g, i, a], lo[g, i, a] - hi[g, j, a], 0.0)
-            s += d * d
-        return math.sqrt(s)
-
-    touch = gap(f) <= tol.contact
-    ci = [(lo[f, i, a] + hi[f, i, a]) / 2 for a in range(3)]
-    cj = [(lo[f, j, a] + hi[f, j, a]) / 2 for a in range(3)]
-    if math.dist(ci, cj) > tol.neighbour and not touch:
-        return ("N", "A", "A")
-    best, rel = -1.0, "A"
-    axes = {0: ("R", "L"), 1: ("Be", "Ab"), 2: ("F", "Ba")}
-    for a, (plus, minus) in axes.items():
-        b, c = [x for x in range(3) if x != a]
-        ok = all(lo[f, i, k] <= hi[f, j, k] and lo[f, j, k] <= hi[f, i, k] for k in (b, c))
-        if not ok:
-            continue
-        ln = [max(min(hi[f, i, k], hi[f, j, k]) - max(lo[f, i, k], lo[f, j, k]), 0.0) for k in (b, c)]
-        shadow = ln[0] * ln[1] + 1.0
-        p, m = hi[f, i, a] > hi[f, j, a], lo[f, i, a] < lo[f, j, a]
-        if (p or m) and shadow > best:
-            best = shadow
-            rel = plus if p and (not m or ci[a] > cj[a]) else minus
-    if rel == "A":
-        seps = [max(lo[f, j, a] - hi[f, i, a], lo[f, i, a] - hi[f, j, a]) for a in range(3)]
-        a = int(np.argmax(seps))
-        rel = axes[a][0] if ci[a] > cj[a] else axes[a][1]
-    rel = {"Ab": "To", "Be": "Bo"}.get(rel, rel) if touch else rel
-    rel = "Ar" if rel in ("R", "L", "F", "Ba") else rel
-    g0 = max(f - theta, 0) if f > 0 else 1
-    e, late = min(g0, f), max(g0, f)
-    cie = [(lo[e, i, a] + hi[e, i, a]) / 2 for a in range(3)]
-    cje = [(lo[e, j, a] + hi[e, j, a]) / 2 for a in range(3)]
-    cil = [(lo[late, i, a] + hi[late, i, a]) / 2 for a in range(3)]
-    cjl = [(lo[late, j, a] + hi[late, j, a]) / 2 for a in range(3)]
-    span = scene.t[late] - scene.t[e]
-    delta = math.dist(cil, cjl) - math.dist(cie, cje)
-    tau, mv = tol.dynamic_per_second * span, tol.moving_per_second * span
-    if gap(e) <= tol.contact and gap(late) <= tol.contact:
-        dyn = "MT" if math.dist(cie, cil) > mv and math.dist(cje, cjl) > mv else "HT"
-    else:
-        dyn = "GC" if delta < -tau else "MA" if delta > tau else "S"
-    return ("T" if touch else "N", rel, dyn)
 
 
 def extraction(quick: bool, rng) -> dict[str, float]:
