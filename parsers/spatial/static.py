@@ -25,7 +25,10 @@ LATERAL = ("R", "L", "F", "Ba")
 
 def _others(per_axis: np.ndarray) -> np.ndarray:
     """For each axis a, the product (or AND) of the two other axes' values, (3, ...)."""
-    return np.stack([per_axis[1] * per_axis[2], per_axis[0] * per_axis[2], per_axis[0] * per_axis[1]])
+    out = np.empty_like(per_axis)
+    for a, (b, c) in enumerate(((1, 2), (0, 2), (0, 1))):
+        np.multiply(per_axis[b], per_axis[c], out=out[a])
+    return out
 
 
 def overlap_length(a: Boxes, b: Boxes) -> np.ndarray:
