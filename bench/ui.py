@@ -12,11 +12,19 @@ matrix, the summary donuts (Plotly parsed cold, as in a fresh browser profile) a
 list showing all of them; and the memory page (timeline, action tree, trajectory) of a CRAM-like
 log of 4,281 actions (the shared PR2 CRAM log tripled, as the acceptance tests build it; a
 synthetic CRAM-like log of as many actions without the shared data), imported over HTTP
-(`memory_page_ready_s`: its tree and timeline drawn, target <= 1.5 s;
-`memory_page_tree_s`: the action tree, drawn before Plotly is loaded; `memory_page_complete_s`,
-not with --quick: the trajectory and relations too). The baseline, in the same process
+(`memory_page_ready_s`: its tree and its WebGL timeline drawn, target <= 1.5 s;
+`memory_page_tree_s`: the action tree alone, which needs no chart library;
+`memory_page_complete_s`, not with --quick: the trajectory and relations too;
+`memory_page_warm_s`: tree and timeline for a returning visitor, whose browser keeps the
+content-hashed static files and their compiled code). The baseline, in the same process
 and browser, is the same page over 10 memories (1,000 actions), or a 100-action log.
-Median of several loads (one with --quick). The last line is `key=value` figures.
+
+Every load but the warm one is cold: a fresh browser context, empty caches, Plotly's bundle
+fetched, parsed and run. Times run from navigation to the page's mark attribute; navigation
+returns on commit, so they are not padded up to the load event. One more cold load of the big
+memory page prints its phases from the page's own performance marks (`rm:*`: data fetched, tree
+drawn, Plotly evaluated, timeline drawn). Median of several loads (one with --quick). The last
+line is `key=value` figures.
 """
 
 from __future__ import annotations
@@ -173,26 +181,56 @@ def fill(store: SQLiteStore) -> list[str]:
     return ids
 
 
-def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> float:
-    """Seconds from navigation to `main[data-<mark>]`, in a fresh context (no warm caches):
-    `ready` when everything is drawn, `usable` (the memory page) when its tree and timeline are."""
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
+def load_page(context: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
+    """Seconds from navigation to `main[data-<mark>]` in a new page of `context`, and the page's
+    own `rm:*` performance marks (seconds from its navigation start). Navigation returns on
+    commit, so the time is to the mark, not to the load event."""
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     t0 = time.perf_counter()
-    page.goto(url)
+    page.goto(url, wait_until="commit")
     page.wait_for_selector(f"main[data-{mark}]", state="attached", timeout=60_000)
     elapsed = time.perf_counter() - t0
     n = page.locator(check).count()
-    context.close()
+    marks = page.evaluate(
+        "Object.fromEntries(performance.getEntriesByType('mark').filter((m) => m.name.startsWith('rm:'))"
+        ".map((m) => [m.name.slice(3), m.startTime / 1000]))"
+    )
+    page.close()
     if errors or n == 0:
         raise RuntimeError(f"{url}: {errors or 'nothing rendered'}")
-    return elapsed
+    return elapsed, marks
+
+
+def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> float:
+    """Seconds to `main[data-<mark>]` in a fresh context (an empty cache, as a first visit):
+    `ready` when everything is drawn, `usable` (the memory page) when its tree and timeline are."""
+    return cold_load(browser, url, check, mark)[0]
+
+
+def cold_load(browser: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        return load_page(context, url, check, mark)
+    finally:
+        context.close()
 
 
 def median_time(browser: Any, url: str, check: str, repeats: int, mark: str = "ready") -> float:
     return statistics.median(time_to_ready(browser, url, check, mark) for _ in range(repeats))
+
+
+def warm_time(browser: Any, url: str, check: str, repeats: int, mark: str) -> float:
+    """Median seconds to the mark for a returning visitor: one context that loaded the page
+    twice before, so its HTTP cache holds the static files and V8 their compiled code."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        for _ in range(2):
+            load_page(context, url, check, mark)
+        return statistics.median(load_page(context, url, check, mark)[0] for _ in range(repeats))
+    finally:
+        context.close()
 
 
 def main() -> None:
@@ -237,7 +275,11 @@ def main() -> None:
                     "memory_page_tree_s": median_time(
                         browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "tree"
                     ),
+                    "memory_page_warm_s": warm_time(
+                        browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "usable"
+                    ),
                 }
+                _, phases = cold_load(browser, f"{base}/ui/memories/{big}", "#tree li", "usable")
                 if not args.quick:
                     figures["memory_page_complete_s"] = median_time(
                         browser, f"{base}/ui/memories/{big}", "#tree li", repeats
@@ -260,6 +302,11 @@ def main() -> None:
     print(
         f"memory page, {BIG_ACTIONS:,} actions: {figures['memory_page_ready_s']:.3f} s "
         f"({SMALL_ACTIONS} actions, baseline: {figures['memory_page_baseline_s']:.3f} s)"
+    )
+    print(
+        "memory page, one cold load, seconds from navigation to: "
+        + ", ".join(f"{name} {at:.3f}" for name, at in sorted(phases.items(), key=lambda kv: kv[1]))
+        + f" (warm, a returning visitor: {figures['memory_page_warm_s']:.3f} s)"
     )
     ratio_memory = figures["memory_page_ready_s"] / figures["memory_page_baseline_s"]
     worst = max(v for k, v in figures.items() if k.endswith("_all_s"))

@@ -132,10 +132,13 @@ const RM = (() => {
     return `${fmtNum(t)} s`;
   }
 
+  const numberFormats = new Map();  // digits -> Intl.NumberFormat: building one per call is slow (a big tree formats thousands)
+
   function fmtNum(x, digits = 3) {
     if (x === null || x === undefined) return "–";
-    if (Number.isInteger(x)) return x.toLocaleString("en");
-    return Number(x).toLocaleString("en", { maximumFractionDigits: digits });
+    const key = Number.isInteger(x) ? -1 : digits;
+    if (!numberFormats.has(key)) numberFormats.set(key, new Intl.NumberFormat("en", key < 0 ? {} : { maximumFractionDigits: digits }));
+    return numberFormats.get(key).format(Number(x));
   }
 
   function fmtSeconds(s) {
@@ -228,7 +231,7 @@ const RM = (() => {
       plotlyLoading = new Promise((resolve, reject) => {
         const script = document.createElement("script");
         script.src = "/ui/static/vendor/plotly.min.js";
-        script.addEventListener("load", () => resolve(window.Plotly));
+        script.addEventListener("load", () => { performance.mark("rm:plotly-evaluated"); resolve(window.Plotly); });
         script.addEventListener("error", () => reject(new Error("could not load Plotly")));
         document.head.append(script);
       });

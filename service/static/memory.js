@@ -451,7 +451,11 @@
   // ------------------------------------------------------------------ load
   async function load() {
     RM.say("status", "Loading…");
+    // Plotly's bundle is fetched and evaluated while the server reads the timeline: the two
+    // overlap instead of following each other (the tree still needs no chart library).
+    const plotly = RM.plotly();
     const [h, tl] = await Promise.all([RM.fetchJSON(`/memories/${ENC}`), RM.fetchJSON(`/analytics/memories/${ENC}/timeline`)]);
+    performance.mark("rm:data");
     if (!h.ok || !tl.ok) {
       RM.say("status", `Could not load the memory: ${RM.problemText((h.ok ? tl : h).problem)}`, "error");
       document.getElementById("main").dataset.usable = "true";
@@ -474,9 +478,12 @@
     indexActions();
     drawTree();  // needs no chart library: there before Plotly is loaded and parsed
     document.getElementById("main").dataset.tree = "true";
+    performance.mark("rm:tree");
     await new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve)));  // let the tree paint
-    await RM.plotly();
+    await plotly;
+    performance.mark("rm:plotly");
     drawGantt();
+    performance.mark("rm:timeline");
     document.getElementById("main").dataset.usable = "true";  // tree and timeline drawn
     document.getElementById("expand-all").addEventListener("click", () => setAll(true));
     document.getElementById("collapse-all").addEventListener("click", () => setAll(false));
