@@ -297,6 +297,67 @@ def owl_failure_counts(source: Path | Any) -> Counter[str]:
     return counts
 
 
+# ----------------------------------------------------------------------------- the action tree
+TREE_ROWS_JS = """
+async () => {
+  const box = document.getElementById("tree");
+  const list = box.querySelector("ul[role=tree]");
+  const total = Number(list.dataset.rows);
+  const seen = new Map();
+  const frame = () => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve)));
+  box.scrollTop = 0;
+  await frame();
+  for (;;) {
+    let last = -1;
+    for (const li of list.querySelectorAll("li[data-row]")) {
+      const row = Number(li.dataset.row);
+      seen.set(row, [li.dataset.id, li.dataset.status, Number(li.dataset.depth), li.innerText]);
+      last = Math.max(last, row);
+    }
+    if (last >= total - 1 || last < 0) break;
+    box.scrollTop = last * (list.scrollHeight / total);
+    await frame();
+  }
+  box.scrollTop = 0;
+  return [total, [...seen.entries()].sort((a, b) => a[0] - b[0]).map(([, r]) => r)];
+}
+"""
+
+
+@dataclass
+class TreeRow:
+    id: str
+    status: str
+    depth: int
+    text: str
+
+
+def tree_rows(page: Any) -> list[TreeRow]:
+    """Every row of the (virtualised) action tree in display order, read by scrolling its box
+    from top to bottom; asserts each row was seen once and the tree's own count agrees."""
+    total, rows = page.evaluate(TREE_ROWS_JS)
+    assert len(rows) == total, (len(rows), total)
+    return [TreeRow(*r) for r in rows]
+
+
+def tree_in_view(page: Any) -> dict[str, str]:
+    """{action id: row text} of the tree rows inside the tree box's visible band now (no scrolling)."""
+    return dict(
+        page.eval_on_selector(
+            "#tree",
+            """box => { const b = box.getBoundingClientRect();
+                return [...box.querySelectorAll("li[data-id]")].filter((li) => {
+                  const r = li.getBoundingClientRect(); return r.bottom > b.top && r.top < b.bottom;
+                }).map((li) => [li.dataset.id, li.innerText]); }""",
+        )
+    )
+
+
+def tree_dom_rows(page: Any) -> int:
+    """How many rows of the tree exist in the DOM now (a window, for a big tree)."""
+    return page.locator("#tree li[data-id]").count()
+
+
 # ----------------------------------------------------------------------------- upload
 def drop_file(page: Any, name: str, text: str, mime: str = "application/json") -> None:
     """Drag-and-drop one file onto the memories page's drop zone."""

@@ -37,6 +37,8 @@ from tests.browser import (
     row_labels,
     settle,
     shot,
+    tree_dom_rows,
+    tree_rows,
 )
 
 pytestmark = pytest.mark.browser
@@ -344,19 +346,20 @@ def test_memory_view_of_thousands_of_actions(live: Live, browser: Any):
     t0 = time.perf_counter()
     with opened(browser, f"{live.base}/ui/memories/{memory}") as (page, _):
         ready_s = time.perf_counter() - t0
-        # collapsed subtrees are built when first opened; once all are open, every action is there
-        assert page.locator("#tree details[data-lazy]").count() > 0
+        # collapsed subtrees are not among the rows until opened; the DOM holds a window of rows
+        assert len(tree_rows(page)) < len(timeline["actions"])
         page.locator("#expand-all").click()
-        assert page.locator("#tree li[data-id]").count() == len(timeline["actions"]) > 4000
-        assert page.locator("#tree li[data-status='failed']").count() == len(failed)
+        assert tree_dom_rows(page) < 500, "the tree is virtualised: a window of rows, not one per action"
+        rows = tree_rows(page)
+        assert sorted(r.id for r in rows) == sorted(a["id"] for a in timeline["actions"]) and len(rows) > 4000
+        assert sum(r.status == "failed" for r in rows) == len(failed)
         before = gantt_range(page)
         zoom_by_drag(page)
         page.wait_for_function(f"document.getElementById('gantt')._fullLayout.xaxis.range[1] < {before[1] * 0.9}")
         after = gantt_range(page)
         assert after[1] - after[0] < (before[1] - before[0]) / 2, (before, after)
         page.locator("#expand-failed").click()
-        failed_li = "#tree li[data-status='failed']"
-        nodes = page.locator(f"{failed_li} > .node, {failed_li} > details > summary")
+        nodes = page.locator("#tree li[data-status='failed'] .node")
         for i in range(min(5, nodes.count())):
             text = nodes.nth(i).inner_text()
             assert "✗" in text and "failed" in text, text  # status is said, not only coloured
@@ -381,10 +384,10 @@ def test_memory_view_esec_of_the_pouring_action(live: Live, browser: Any):
     assert with_esec, "the pouring sample should yield an ESEC"
     with opened(browser, f"{live.base}/ui/memories/{memory}", PHONE, allowed=[(r"/esec", 404)]) as (page, _):
         li = f"li[id='action-{with_esec[0]}']"
-        page.locator(f"{li} > details > summary, {li} > .node").click()
+        page.locator(f"{li} .node").click()
         page.wait_for_selector("#esec table.esec")
         assert page.locator("#esec table.esec th[rowspan]").count() >= 1
-        assert page.locator(f"li[id='action-{with_esec[0]}'] > details[open]").count() == 1  # selecting kept it open
+        assert page.locator(f"{li}[aria-expanded=true]").count() == 1  # selecting kept it open
         assert page.locator("#traj-action").is_disabled()  # no poses in this memory: nothing to plot
         # scrolled past the top of the selected action's table: its row heads stay beside their values
         page.evaluate(SCROLL_PAST_SELECTED)

@@ -34,6 +34,8 @@ from tests.browser import (
     require_chromium,
     row_labels,
     shot,
+    tree_in_view,
+    tree_rows,
 )
 from tests.factories import memory_doc
 
@@ -177,17 +179,16 @@ def test_cram_memory_view_tree_and_no_poses(live: Live, browser: Any):
     timeline = live.get(f"/analytics/memories/{cram}/timeline")
     failed = [a["id"] for a in timeline["actions"] if a.get("status") == "failed"]
     with opened(browser, f"{live.base}/ui/memories/{cram}") as (page, _):
-        # collapsed subtrees are built when first opened: every action is there once all are open
-        shown = page.locator("#tree li[data-id]").count()
-        assert shown == len(timeline["actions"]) or page.locator("#tree details[data-lazy]").count() > 0
+        # collapsed subtrees are not in the tree's rows until opened: every action is there once all are open
+        assert len(tree_rows(page)) <= len(timeline["actions"])
         page.locator("#expand-all").click()
-        assert page.locator("#tree details[data-lazy]").count() == 0
-        assert page.locator("#tree li[data-id]").count() == len(timeline["actions"])
-        assert page.locator("#tree li[data-status='failed']").count() == len(failed)
+        rows = tree_rows(page)
+        assert sorted(r.id for r in rows) == sorted(a["id"] for a in timeline["actions"])
+        assert sorted(r.id for r in rows if r.status == "failed") == sorted(failed)
         assert "No pose data" in page.locator("#traj-status").inner_text()
         page.locator("#expand-failed").click()
-        for aid in failed[:5]:
-            assert page.locator(f"li[id='action-{aid}'] > * .node, li[id='action-{aid}'] > .node").first.is_visible()
+        assert any("✗" in text for text in tree_in_view(page).values()), "the tree scrolls to the first failure"
+        assert set(failed) <= {r.id for r in tree_rows(page)}
         page.wait_for_selector("#gantt .main-svg")
         shot(page, "memory-cram")
 

@@ -150,7 +150,7 @@
   function nodeLabel(a) {
     const st = STATUS[a.status] ? a.status : "succeeded";
     const fails = a.failures || [];
-    const esec = (data.esec_actions || []).includes(a.id);
+    const esec = esecActions.has(a.id);
     return [
       RM.el("span", { class: `st ${st}`, title: a.status || "" }, `${STATUS[st].icon} `),
       RM.el("b", {}, a.type), " ",
@@ -161,77 +161,22 @@
     ];
   }
 
-  function treeNode(a, depth) {
-    const kids = children.get(a.id) || [];
-    const st = STATUS[a.status] ? a.status : "succeeded";
-    const attrs = { id: `action-${a.id}`, "data-id": a.id, "data-status": a.status || "" };
-    if (!kids.length) {
-      return RM.el("li", attrs, RM.el("div", { class: `leaf node ${st}`, tabindex: "0" }, nodeLabel(a)));
-    }
-    const open = depth < 2;
-    const list = RM.el("ul", { class: "tree" }, open ? kids.map((k) => treeNode(k, depth + 1)) : []);
-    const details = RM.el("details", { open: open ? true : null },
-      RM.el("summary", { class: `node ${st}` }, nodeLabel(a), RM.el("span", { class: "t" }, `(${kids.length})`)), list);
-    if (!open) {  // a collapsed subtree is built when it is first opened: a big log's tree stays small
-      details.dataset.lazy = depth + 1;
-      details.addEventListener("toggle", () => fill(details), { once: true });
-    }
-    return RM.el("li", attrs, details);
-  }
-
-  /** Build the children of a lazily rendered subtree (once). */
-  function fill(details) {
-    if (!details.dataset.lazy) return;
-    const depth = Number(details.dataset.lazy);
-    delete details.dataset.lazy;
-    const id = details.parentElement.dataset.id;
-    details.querySelector(":scope > ul").replaceChildren(...(children.get(id) || []).map((k) => treeNode(k, depth)));
-  }
+  let tree = null;
+  let esecActions = new Set();
 
   function drawTree() {
+    esecActions = new Set(data.esec_actions || []);
     const box = document.getElementById("tree");
     const roots = children.get(null) || [];
     if (!roots.length) { box.replaceChildren(RM.el("p", { class: "hint" }, "No actions in this memory.")); return; }
-    box.replaceChildren(RM.el("ul", { class: "tree", role: "tree" }, roots.map((r) => treeNode(r, 0))));
-    box.addEventListener("click", (ev) => {
-      const li = ev.target.closest("li[data-id]");
-      if (!li) return;
-      const summary = ev.target.closest("summary");
-      if (summary && ev.clientX - summary.getBoundingClientRect().left < 24) return;  // the disclosure marker toggles
-      if (summary) ev.preventDefault();  // the label selects without collapsing the children
-      history.replaceState(null, "", `#action-${encodeURIComponent(li.dataset.id)}`);
-      select(li.dataset.id, false);
+    tree = ActionTree.mount(box, {
+      roots, children, label: nodeLabel, status: (a) => (STATUS[a.status] ? a.status : "succeeded"),
+      onSelect: (id) => { history.replaceState(null, "", `#action-${encodeURIComponent(id)}`); select(id, false); },
     });
-    box.addEventListener("keydown", (ev) => {
-      const leaf = ev.target.closest(".leaf");
-      if (leaf && (ev.key === "Enter" || ev.key === " ")) { ev.preventDefault(); leaf.click(); }
-    });
-  }
-
-  /** Open the subtrees down to `id`, from the root, building lazy ones on the way. */
-  function openAncestors(id) {
-    const path = [];
-    for (let a = byId.get(id); a; a = a.parent ? byId.get(a.parent) : null) path.unshift(a);
-    for (const a of path) {
-      const li = document.getElementById(`action-${a.id}`);
-      const details = li && li.querySelector(":scope > details");
-      if (!details) continue;
-      fill(details);
-      if (a.id !== id) details.open = true;
-    }
-  }
-
-  function setAll(open, filter = () => true) {
-    if (open) {  // building lazy subtrees adds more of them: until none is left
-      let lazy;
-      while ((lazy = document.querySelectorAll("#tree details[data-lazy]")).length) lazy.forEach(fill);
-    }
-    document.querySelectorAll("#tree details").forEach((d) => { d.open = open && filter(d); });
   }
 
   function showFailures() {
-    setAll(false);
-    for (const a of data.actions || []) if (a.status === "failed" || (a.failures || []).length) openAncestors(a.id);
+    tree.showOnly((data.actions || []).filter((a) => a.status === "failed" || (a.failures || []).length).map((a) => a.id));
   }
 
   // ------------------------------------------------------------------ selection
@@ -239,11 +184,8 @@
     const a = byId.get(id);
     if (!a) { RM.say("status", `No action ${id} in this memory.`, "warn"); return; }
     selectedId = id;
-    document.querySelectorAll("#tree .node.selected").forEach((n) => n.classList.remove("selected"));
-    openAncestors(id);
-    const li = document.getElementById(`action-${id}`);
-    const node = li && li.querySelector(":scope > .node, :scope > details > summary");
-    if (node) { node.classList.add("selected"); if (scroll) node.scrollIntoView({ block: "center" }); }
+    tree.select(id, scroll);
+    if (scroll) document.getElementById(`action-${id}`)?.scrollIntoView({ block: "center" });
     const rows = [
       ["Action", `${a.id} (${a.type})`], ["Status", `${(STATUS[a.status] || STATUS.succeeded).icon} ${a.status || "–"}`],
       ["Time", `${fmtRel(a.start)} – ${fmtRel(a.end)}`], ["Task", a.task], ["Goal", a.goal],
@@ -485,9 +427,11 @@
     drawGantt();
     performance.mark("rm:timeline");
     document.getElementById("main").dataset.usable = "true";  // tree and timeline drawn
-    document.getElementById("expand-all").addEventListener("click", () => setAll(true));
-    document.getElementById("collapse-all").addEventListener("click", () => setAll(false));
-    document.getElementById("expand-failed").addEventListener("click", showFailures);
+    if (tree) {
+      document.getElementById("expand-all").addEventListener("click", () => tree.expandAll());
+      document.getElementById("collapse-all").addEventListener("click", () => tree.collapseAll());
+      document.getElementById("expand-failed").addEventListener("click", showFailures);
+    }
     window.addEventListener("hashchange", onHash);
     onHash();
     await setupAgreement();
