@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import gzip
+import hashlib
+import re
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
@@ -179,6 +183,35 @@ def test_ui_memory_page_static_files_and_plotly_from_its_package(client: TestCli
     assert client.get("/ui/static/%2E%2E/routes/ui.py").status_code == 404
     assert client.get("/ui/static/nothere.js").status_code == 404
     assert client.get("/ui/", follow_redirects=False).headers["location"] == "/ui/memories"
+
+
+def test_ui_static_files_are_named_by_content_hash_cached_for_good_and_gzipped(client: TestClient):
+    import plotly
+
+    html = client.get("/ui/memories/a").text
+    urls = dict(re.findall(r'"/ui/static/([\w./-]+)\?v=([0-9a-f]{16})"', html))
+    assert {"app.css", "common.js", "memory.js", "tree.js", "vendor/plotly.min.js"} <= set(urls)
+    bundle = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+    assert urls["vendor/plotly.min.js"] == hashlib.sha256(bundle.read_bytes()).hexdigest()[:16]
+    # the current hash: immutable for a year; no hash or an old one: revalidate
+    current = client.get(f"/ui/static/memory.js?v={urls['memory.js']}")
+    assert current.headers["cache-control"] == "public, max-age=31536000, immutable"
+    assert client.get("/ui/static/memory.js").headers["cache-control"] == "no-cache"
+    assert client.get("/ui/static/memory.js?v=0123456789abcdef").headers["cache-control"] == "no-cache"
+    assert current.headers["content-encoding"] == "gzip" and "ActionTree" in client.get("/ui/static/tree.js").text
+    # Plotly's bundle: compressed once, the same bytes once decompressed; 304 for its ETag
+    raw = client.get("/ui/static/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in raw.headers and raw.content == bundle.read_bytes()
+    assert raw.headers["cache-control"] == "no-cache"
+    packed = client.stream("GET", f"/ui/static/vendor/plotly.min.js?v={urls['vendor/plotly.min.js']}",
+                           headers={"Accept-Encoding": "gzip"})  # fmt: skip
+    with packed as r:
+        body = b"".join(r.iter_raw())
+        assert r.headers["content-encoding"] == "gzip" and r.headers["vary"] == "Accept-Encoding"
+        assert r.headers["cache-control"] == "public, max-age=31536000, immutable"
+    assert len(body) < len(raw.content) / 2 and gzip.decompress(body) == raw.content
+    again = client.get("/ui/static/vendor/plotly.min.js", headers={"If-None-Match": raw.headers["etag"]})
+    assert again.status_code == 304 and again.content == b""
 
 
 # ----------------------------------------------------------------------------- rows by task context

@@ -4,20 +4,30 @@ Pages are thin server-rendered shells, public like their static files: the data 
 fetched by their scripts with the token the login form keeps in the tab's session storage
 (`common.js`). Their scripts fetch the REST API (`/memories`,
 `/analytics/*`, the pose, ESEC, agreement and query endpoints). `service/static/` is served by
-Starlette's `StaticFiles` (revalidated on every load, so an upgrade never runs stale scripts).
-Nothing is fetched from the internet: Plotly's minified bundle is served straight from the
-installed `plotly` package.
+Starlette's `StaticFiles`, gzipped by Starlette's `GZipMiddleware`. Nothing is fetched from the
+internet: Plotly's minified bundle is served straight from the installed `plotly` package,
+compressed once per process (it is 4.8 MB; 1.4 MB gzipped).
+
+Caching: pages name every static file with its content hash (`asset` in the templates:
+`/ui/static/app.css?v=<hash>`). A request that names the current hash is answered as immutable
+for a year, so a returning browser neither downloads nor revalidates it and keeps V8's compiled
+code; any other request (no or an old hash) must revalidate (ETag), so an upgrade never runs
+stale scripts.
 """
 
 from __future__ import annotations
 
+import gzip
+import hashlib
 from functools import cache
 from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Request
-from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
+from starlette.middleware.gzip import GZipMiddleware
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
@@ -51,6 +61,40 @@ def plotly_bundle() -> Path:
     if not path.is_file():
         raise Problem(404, "Plotly bundle missing", f"{path} is not installed")
     return path
+
+
+VENDOR_PLOTLY = "vendor/plotly.min.js"
+IMMUTABLE = "public, max-age=31536000, immutable"
+REVALIDATE = "no-cache"
+
+
+def asset_path(name: str) -> Path:
+    return plotly_bundle() if name == VENDOR_PLOTLY else STATIC / name
+
+
+@cache
+def _digest(path: Path, mtime_ns: int) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def asset_version(name: str) -> str:
+    """The content hash of a static file (recomputed when the file changes)."""
+    path = asset_path(name)
+    return _digest(path, path.stat().st_mtime_ns)
+
+
+def asset(name: str) -> str:
+    """URL of a static file under /ui/static, named by its content hash (for the templates)."""
+    return f"/ui/static/{name}?v={asset_version(name)}"
+
+
+def cache_control(name: str, query_string: bytes) -> str:
+    """Immutable when the request names the file's current hash, else revalidate."""
+    named = parse_qs(query_string.decode("latin-1")).get("v", [""])[0]
+    return IMMUTABLE if named == asset_version(name) else REVALIDATE
+
+
+templates.env.globals["asset"] = asset
 
 
 def page(request: Request, template: str, title: str, **context: Any) -> HTMLResponse:
@@ -101,22 +145,48 @@ def memory_page(request: Request, memory_id: str) -> HTMLResponse:
     return page(request, "memory.html", memory_id, memory_id=memory_id)
 
 
+@cache
+def plotly_gzipped(path: Path, mtime_ns: int) -> bytes:
+    """The bundle gzipped, once per process and version (GZipMiddleware would redo it per request)."""
+    return gzip.compress(path.read_bytes(), compresslevel=6, mtime=0)
+
+
+def accepts_gzip(request: Request) -> bool:
+    for part in request.headers.get("accept-encoding", "").split(","):
+        coding, _, params = part.strip().partition(";")
+        if coding.strip().lower() in ("gzip", "*") and params.replace(" ", "") not in ("q=0", "q=0.0", "q=0.00"):
+            return True
+    return False
+
+
 @router.get("/static/vendor/plotly.min.js")
-def plotly_js() -> FileResponse:
-    return FileResponse(plotly_bundle(), media_type="text/javascript", headers={"Cache-Control": "max-age=86400"})
+def plotly_js(request: Request) -> Response:
+    path = plotly_bundle()
+    headers = {
+        "Cache-Control": cache_control(VENDOR_PLOTLY, request.scope["query_string"]),
+        "ETag": f'"{asset_version(VENDOR_PLOTLY)}"',
+        "Vary": "Accept-Encoding",
+    }
+    if request.headers.get("if-none-match") == headers["ETag"]:
+        return Response(status_code=304, headers=headers)
+    if accepts_gzip(request):
+        body = plotly_gzipped(path, path.stat().st_mtime_ns)
+        return Response(body, media_type="text/javascript", headers={**headers, "Content-Encoding": "gzip"})
+    return FileResponse(path, media_type="text/javascript", headers=headers)
 
 
-class Revalidated(StaticFiles):
-    """`StaticFiles` whose answers the browser revalidates (ETag) before reuse."""
+class HashCached(StaticFiles):
+    """`StaticFiles` answering immutable for the current content hash, revalidate (ETag) otherwise."""
 
     def file_response(self, full_path: Any, stat_result: Any, scope: Scope, status_code: int = 200) -> Any:
         response = super().file_response(full_path, stat_result, scope, status_code)
-        response.headers["Cache-Control"] = "no-cache"
+        name = Path(full_path).resolve().relative_to(STATIC.resolve()).as_posix()
+        response.headers["Cache-Control"] = cache_control(name, scope.get("query_string", b""))
         return response
 
 
 #: mounted by `service.app.create_app` at `/ui/static` (after this router, so the vendor route wins)
-static_files = Revalidated(directory=STATIC)
+static_files = GZipMiddleware(HashCached(directory=STATIC), minimum_size=1024)
 
 
 # every page shell is public (see the module docstring); /ui/static is a mount, outside the guard

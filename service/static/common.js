@@ -222,6 +222,8 @@ const RM = (() => {
   const PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"];
   const PLOTLY_CONFIG = { responsive: true, displaylogo: false };
 
+  /** Plotly's URL, named by its content hash (base.html), so that it is cached for good. */
+  const PLOTLY_URL = (document.currentScript && document.currentScript.dataset.plotly) || "/ui/static/vendor/plotly.min.js";
   let plotlyLoading = null;
   /** Plotly, loading its bundle on first use: parsing it takes the browser's main thread for a
    *  while, so a page draws what needs no chart first and asks for Plotly after. */
@@ -230,7 +232,7 @@ const RM = (() => {
     if (!plotlyLoading) {
       plotlyLoading = new Promise((resolve, reject) => {
         const script = document.createElement("script");
-        script.src = "/ui/static/vendor/plotly.min.js";
+        script.src = PLOTLY_URL;
         script.addEventListener("load", () => { performance.mark("rm:plotly-evaluated"); resolve(window.Plotly); });
         script.addEventListener("error", () => reject(new Error("could not load Plotly")));
         document.head.append(script);
