@@ -9,10 +9,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query
+import orjson
+from fastapi import APIRouter, Query, Request
+from starlette.responses import Response
 
 from memories import analytics
 from memories.store.base import Store
+from service import compression, encodings
 from service.deps import StoreDep, require_memory
 from service.params import comma_list
 
@@ -113,8 +116,16 @@ def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     return analytics.summary(data["actions"], data["reasoning"], data.spans)
 
 
-@router.get("/memories/{memory_id}/timeline", summary="One memory's intervals by kind, trimmed for drawing")
-def timeline(memory_id: str, store: StoreDep) -> dict[str, Any]:
+@router.get(
+    "/memories/{memory_id}/timeline",
+    summary="One memory's intervals by kind, trimmed for drawing",
+    response_class=encodings.Json,
+    responses=encodings.JSON_OBJECT,
+)
+def timeline(memory_id: str, store: StoreDep, request: Request) -> Response:
+    """Gzipped when big and the client accepts it: a memory of thousands of actions is a
+    megabyte of JSON, a tenth of that compressed (what its page waits for)."""
+
     def read() -> dict[str, Any]:  # header and every kind of one revision
         head = require_memory(store, memory_id)
         return {
@@ -122,7 +133,7 @@ def timeline(memory_id: str, store: StoreDep) -> dict[str, Any]:
             **analytics.timeline(store, memory_id),
         }
 
-    return store.consistent(memory_id, read)
+    return compression.gzipped(request, orjson.dumps(store.consistent(memory_id, read)), encodings.JSON)
 
 
 @router.get("/memories/{memory_id}/esec", summary="Stored ESEC chains of one action (or of the whole memory)")

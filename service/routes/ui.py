@@ -17,7 +17,6 @@ stale scripts.
 
 from __future__ import annotations
 
-import gzip
 import hashlib
 from functools import cache
 from pathlib import Path
@@ -31,6 +30,7 @@ from starlette.middleware.gzip import GZipMiddleware
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
+from service import compression
 from service.auth import PUBLIC, ROLE_KEY, token_table
 from service.deps import require_memory
 from service.params import comma_list
@@ -148,15 +148,7 @@ def memory_page(request: Request, memory_id: str) -> HTMLResponse:
 @cache
 def plotly_gzipped(path: Path, mtime_ns: int) -> bytes:
     """The bundle gzipped, once per process and version (GZipMiddleware would redo it per request)."""
-    return gzip.compress(path.read_bytes(), compresslevel=6, mtime=0)
-
-
-def accepts_gzip(request: Request) -> bool:
-    for part in request.headers.get("accept-encoding", "").split(","):
-        coding, _, params = part.strip().partition(";")
-        if coding.strip().lower() in ("gzip", "*") and params.replace(" ", "") not in ("q=0", "q=0.0", "q=0.00"):
-            return True
-    return False
+    return compression.compress(path.read_bytes())
 
 
 @router.get("/static/vendor/plotly.min.js")
@@ -169,7 +161,7 @@ def plotly_js(request: Request) -> Response:
     }
     if request.headers.get("if-none-match") == headers["ETag"]:
         return Response(status_code=304, headers=headers)
-    if accepts_gzip(request):
+    if compression.accepts_gzip(request):
         body = plotly_gzipped(path, path.stat().st_mtime_ns)
         return Response(body, media_type="text/javascript", headers={**headers, "Content-Encoding": "gzip"})
     return FileResponse(path, media_type="text/javascript", headers=headers)

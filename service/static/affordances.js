@@ -57,5 +57,5 @@
     box.dataset.ready = "true";
   }
 
-  load();
+  RM.whenUsable().then(load);  // below the fold: after the tree and the timeline
 })();

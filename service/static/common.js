@@ -241,8 +241,20 @@ const RM = (() => {
     return plotlyLoading;
   }
 
+  /** Resolves once the page marks itself usable (`main[data-usable]`, or at once on a page
+   *  without that mark): sections below the fold wait for it, so that their requests do not
+   *  compete with what the user sees first. */
+  function whenUsable() {
+    const main = document.getElementById("main");
+    return new Promise((resolve) => {
+      if (!main || !("memoryId" in main.dataset) || main.dataset.usable) { resolve(); return; }
+      const watch = new MutationObserver(() => { if (main.dataset.usable) { watch.disconnect(); resolve(); } });
+      watch.observe(main, { attributes: true, attributeFilter: ["data-usable"] });
+    });
+  }
+
   return {
-    fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
+    whenUsable, fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
     parseTime, fmtTime, fmtNum, fmtSeconds, selectionForm, scopeText, memoryNames, memoryLabel, memoryOptions,
     PALETTE, PLOTLY_CONFIG, plotly,
   };

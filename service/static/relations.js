@@ -81,5 +81,5 @@
     box.dataset.ready = "true";
   }
 
-  load();
+  RM.whenUsable().then(load);  // below the fold: after the tree and the timeline
 })();
