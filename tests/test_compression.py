@@ -76,3 +76,16 @@ def test_the_timeline_of_a_big_memory_is_gzipped_and_the_same_json(client: TestC
     assert len(plain.json()["actions"]) == 2000
     small = client.get("/analytics/memories/missing/timeline")
     assert small.status_code == 404 and small.headers["content-type"] == "application/problem+json"
+
+
+def test_the_timeline_is_kept_per_memory_version(client: TestClient):
+    doc = memory_doc("kept")
+    assert client.post("/memories", json=doc).status_code == 201
+    url = "/analytics/memories/kept/timeline"
+    first = client.get(url).json()
+    assert client.get(url).json() == first  # the kept encoding
+    doc["actions"] = doc["actions"][:1]
+    assert client.post("/memories?replace=true", json=doc).status_code in (200, 201)
+    assert [a["id"] for a in client.get(url).json()["actions"]] == [doc["actions"][0]["id"]]
+    assert client.delete("/memories/kept").status_code == 204
+    assert client.get(url).status_code == 404

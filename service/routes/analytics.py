@@ -18,6 +18,7 @@ from memories.store.base import Store
 from service import compression, encodings
 from service.deps import StoreDep, require_memory
 from service.params import comma_list
+from service.state import KeyedCache, app_state, memory_key
 
 router = APIRouter(prefix="/analytics", tags=["analytics"])
 
@@ -116,6 +117,10 @@ def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     return analytics.summary(data["actions"], data["reasoning"], data.spans)
 
 
+#: how many memory versions' timelines an app keeps encoded
+TIMELINES_KEPT = 16
+
+
 @router.get(
     "/memories/{memory_id}/timeline",
     summary="One memory's intervals by kind, trimmed for drawing",
@@ -123,8 +128,9 @@ def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     responses=encodings.JSON_OBJECT,
 )
 def timeline(memory_id: str, store: StoreDep, request: Request) -> Response:
-    """Gzipped when big and the client accepts it: a memory of thousands of actions is a
-    megabyte of JSON, a tenth of that compressed (what its page waits for)."""
+    """Encoded once per memory version (kept by id and revision, as `service.state.listing`
+    keeps listings) and gzipped when the client accepts it: a memory of thousands of actions
+    is a megabyte of JSON, a tenth of that compressed, and its page waits for all of it."""
 
     def read() -> dict[str, Any]:  # header and every kind of one revision
         head = require_memory(store, memory_id)
@@ -133,7 +139,10 @@ def timeline(memory_id: str, store: StoreDep, request: Request) -> Response:
             **analytics.timeline(store, memory_id),
         }
 
-    return compression.gzipped(request, orjson.dumps(store.consistent(memory_id, read)), encodings.JSON)
+    cache = app_state(request.app, "timelines", lambda: KeyedCache(TIMELINES_KEPT))
+    with store.snapshot():
+        body = cache.get(memory_key(store, memory_id), lambda: orjson.dumps(store.consistent(memory_id, read)))
+    return compression.gzipped(request, body, encodings.JSON)
 
 
 @router.get("/memories/{memory_id}/esec", summary="Stored ESEC chains of one action (or of the whole memory)")
