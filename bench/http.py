@@ -9,9 +9,10 @@ In one run, on one machine, under the same uvicorn (one process, loopback, no ac
   put-downs), and
 * **a bare app** (`bench/http.py` itself, `bare_app`), twice: one FastAPI route per measured
   request, returning the very body the service answered (fetched from it first), encoded the way
-  a plain FastAPI route encodes a dict; once as plain functions (`bare`: FastAPI runs them on its
-  thread pool, the form of a route doing blocking work) and once as coroutines (`bare_async`:
-  the framework's floor, nothing but routing, parameters and encoding).
+  a plain FastAPI route encodes a dict; once as coroutines (`bare`: the framework's floor,
+  nothing but routing, parameters and encoding, the baseline that counts) and once as plain
+  functions (`bare_sync`: FastAPI runs them on its thread pool, the form of a route doing
+  blocking work).
 
 Measured by `wrk` (Debian's package; a C load generator, so the client costs the server little
 CPU) with C keep-alive connections for S seconds per route, service and bare alternating, best of
@@ -22,12 +23,12 @@ two rounds each (one with --quick; the machine is shared):
 * `events`: `GET /memories/{id}/events?limit=100`;
 * `query`: the headline `POST /query` ("where was the base at the end of each put-down?").
 
-Each reports `<route>_per_s`, `<route>_bare_per_s`, `<route>_ratio_vs_bare` (target for the pose:
->= 0.8), the same against the async form (`<route>_bare_async_per_s`,
-`<route>_ratio_vs_bare_async`) and p50/p99 latency in ms. `--profile DIR` also samples the
-service with py-spy while the pose route is under load and prints the top entries (inclusive
-and self share of the samples holding the GIL) to stderr, the
-collapsed stacks kept in DIR. The last line is `key=value` figures.
+Each reports `<route>_per_s`, `<route>_bare_per_s` and `<route>_ratio_vs_bare` against the
+async form, the honest baseline (target for the pose: >= 0.8), the same against the thread-pool
+form (`<route>_bare_sync_per_s`, `<route>_ratio_vs_bare_sync`) and p50/p99 latency in ms.
+`--profile DIR` also samples the service with py-spy while the pose route is under load and
+prints the top entries (inclusive and self share of the samples holding the GIL) to stderr,
+the collapsed stacks kept in DIR. The last line is `key=value` figures.
 """
 
 from __future__ import annotations
@@ -335,19 +336,19 @@ def main(argv: list[str] | None = None) -> None:
                         if got["per_s"] > best.get(who, {"per_s": -1})["per_s"]:
                             best[who] = got
                 print(
-                    f"{name}: service {best['svc']['per_s']:,.0f}/s, bare {best['sync']['per_s']:,.0f}/s, "
-                    f"bare async {best['async']['per_s']:,.0f}/s",
+                    f"{name}: service {best['svc']['per_s']:,.0f}/s, bare async {best['async']['per_s']:,.0f}/s, "
+                    f"bare thread-pool {best['sync']['per_s']:,.0f}/s",
                     file=sys.stderr,
                 )
                 svc = best["svc"]
                 figures[f"{name}_per_s"] = svc["per_s"]
-                figures[f"{name}_bare_per_s"] = best["sync"]["per_s"]
-                figures[f"{name}_ratio_vs_bare"] = svc["per_s"] / best["sync"]["per_s"]
-                figures[f"{name}_bare_async_per_s"] = best["async"]["per_s"]
-                figures[f"{name}_ratio_vs_bare_async"] = svc["per_s"] / best["async"]["per_s"]
+                figures[f"{name}_bare_per_s"] = best["async"]["per_s"]
+                figures[f"{name}_ratio_vs_bare"] = svc["per_s"] / best["async"]["per_s"]
+                figures[f"{name}_bare_sync_per_s"] = best["sync"]["per_s"]
+                figures[f"{name}_ratio_vs_bare_sync"] = svc["per_s"] / best["sync"]["per_s"]
                 for q in ("p50_ms", "p99_ms"):
                     figures[f"{name}_{q}"] = svc[q]
-                    figures[f"{name}_bare_{q}"] = best["sync"][q]
+                    figures[f"{name}_bare_{q}"] = best["async"][q]
             if "pose" in table:
                 figures["pose_meets_target"] = figures["pose_ratio_vs_bare"] >= TARGET_POSE_VS_BARE
             if args.profile and "pose" in table:

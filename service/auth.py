@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ipaddress
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 from fastapi import FastAPI, Request, routing
@@ -169,9 +170,14 @@ def check_media(request: Request, route: APIRoute) -> None:
 
 def _client_is_remote(request: Request) -> bool:
     """A client at a non-loopback IP address (test clients and sockets have no IP: not remote)."""
-    host = request.client.host if request.client else None
+    return _remote_host(request.client.host) if request.client else False
+
+
+@lru_cache(maxsize=4096)
+def _remote_host(host: str) -> bool:
+    """Parsing an address costs more than the rest of the guard: once per client address."""
     try:
-        return host is not None and not ipaddress.ip_address(host).is_loopback
+        return not ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
 

@@ -32,6 +32,12 @@ def too_large(limit: int, setting: str = "ROBOMEMORY_MAX_BODY") -> Problem:
     return Problem.at(413, "Request body too large", "", f"more than {limit} bytes", summary=detail)
 
 
+def bodyless(headers: dict[bytes, bytes]) -> bool:
+    """Whether a request has no body: HTTP/1.1 sends one only with a `content-length` (other
+    than 0) or a `transfer-encoding`, so there is nothing to count or time (most GETs)."""
+    return headers.get(b"content-length", b"0") == b"0" and b"transfer-encoding" not in headers
+
+
 def is_json(content_type: bytes | None) -> bool:
     media = (content_type or b"").split(b";")[0].strip().lower()
     return media == b"application/json" or media.endswith(b"+json")
@@ -47,6 +53,9 @@ class BodyLimit:
             await self.app(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
+        if bodyless(headers):
+            await self.app(scope, receive, send)
+            return
         json_body = is_json(headers.get(b"content-type"))
         limit = self.json_limit if json_body else self.limit
         setting = "ROBOMEMORY_MAX_JSON" if json_body else "ROBOMEMORY_MAX_BODY"

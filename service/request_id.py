@@ -10,9 +10,9 @@ exception: its traceback goes to the log, the client gets a 500 problem naming t
 from __future__ import annotations
 
 import logging
+import os
 import re
 import time
-import uuid
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -33,7 +33,7 @@ def incoming_id(scope: Scope) -> str:
             text = value.decode("latin-1")
             if _ACCEPTED_ID.match(text):
                 return text
-    return uuid.uuid4().hex
+    return os.urandom(16).hex()  # as random as uuid4().hex, without building a UUID per request
 
 
 class RequestId:

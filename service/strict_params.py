@@ -8,6 +8,7 @@ declares (its own and its dependencies'), and refuses the rest with the closest 
 from __future__ import annotations
 
 from difflib import get_close_matches
+from typing import Any
 
 from fastapi import Request
 from fastapi.dependencies.models import Dependant
@@ -27,13 +28,32 @@ def declared(dependant: Dependant) -> set[str]:
     return names
 
 
-async def reject_unknown_params(request: Request) -> None:
-    route = request.scope.get("route")
+#: id(route) -> (route, what it accepts): routes compare by value and do not hash, and they
+#: live as long as their app; keeping the route keeps its id from being reused
+_ACCEPTED: dict[int, tuple[Any, frozenset[str] | None]] = {}
+
+
+def accepted_params(route: Any) -> frozenset[str] | None:
+    """The query parameters a route accepts (None: it is not checked); worked out once per route,
+    not once per request."""
+    kept = _ACCEPTED.get(id(route))
+    if kept is not None and kept[0] is route:
+        return kept[1]
     dependant = getattr(route, "dependant", None)
     path = getattr(route, "path", "")
-    if dependant is None or path.startswith(UNCHECKED_PREFIXES):
+    known = None
+    if dependant is not None and not path.startswith(UNCHECKED_PREFIXES):
+        known = frozenset(declared(dependant) | READ_BY_HAND.get(path, set()))
+    _ACCEPTED[id(route)] = (route, known)
+    return known
+
+
+async def reject_unknown_params(request: Request) -> None:
+    if not request.scope.get("query_string"):
         return
-    known = declared(dependant) | READ_BY_HAND.get(path, set())
+    known = accepted_params(request.scope.get("route"))
+    if known is None:
+        return
     unknown = [k for k in dict.fromkeys(request.query_params.keys()) if k not in known]
     if not unknown:
         return

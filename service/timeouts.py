@@ -20,7 +20,7 @@ from typing import Any
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
-from service.limits import guarded
+from service.limits import bodyless, guarded
 from service.problems import MEDIA_TYPE, Problem
 
 
@@ -38,7 +38,7 @@ class BodyTimeout:
         self.app, self.seconds = app, seconds
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or bodyless(dict(scope.get("headers") or [])):
             await self.app(scope, receive, send)
             return
         body_done = False

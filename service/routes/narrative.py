@@ -10,11 +10,12 @@ from starlette.concurrency import run_in_threadpool
 from memories.query.narrative import Selection, failures, page, page_of
 from service import encodings
 from service.deps import StoreDep, require_memory, store_for
+from service.lean import LeanRoute
 from service.offload import reading
 from service.params import WINDOW, Limit, Offset, parse_window
 from service.state import listing
 
-router = APIRouter(tags=["narrative"])
+router = APIRouter(tags=["narrative"], route_class=LeanRoute)
 
 
 def _listing(what: str):

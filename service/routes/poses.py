@@ -22,6 +22,7 @@ from memories.store.base import Store
 from service import encodings
 from service.auth import reads
 from service.deps import SettingsDep, StoreDep, json_body, require_memory, store_for
+from service.lean import LeanRoute
 from service.offload import reading
 from service.openapi import documented
 from service.params import Time
@@ -29,7 +30,7 @@ from service.problems import Problem
 from service.query_schema import AtT, Find, StrictModel
 from service.state import with_poses
 
-router = APIRouter(tags=["poses"])
+router = APIRouter(tags=["poses"], route_class=LeanRoute)
 
 Interpolation = Literal["linear", "step"]
 
