@@ -18,6 +18,9 @@ from service.problems import InvalidBody
 
 BodyT = TypeVar("BodyT", bound=BaseModel)
 
+#: bodies up to this many bytes are decoded in place: that takes microseconds, less than the hop
+#: to a worker thread and back; larger ones are decoded there, so the event loop keeps serving
+INLINE_JSON = 64 * 1024
 #: each `json_body` dependency -> the model it validates (`service.openapi.document_bodies`)
 BODY_MODELS: dict[Callable[..., Any], type[BaseModel]] = {}
 
@@ -60,13 +63,14 @@ def json_body(model: type[BodyT], title: str = "Invalid request") -> Any:
     """A route parameter type: the JSON body validated as `model`.
 
     The body is decoded by `memories.validation.loads` (a 400 `Invalid JSON` / `Empty body`,
-    the nesting-depth limit) in a worker thread, then validated by pydantic; its errors go to
+    the nesting-depth limit), a large one in a worker thread, then validated by pydantic; its errors go to
     the one `RequestValidationError` handler with `title`, pointing into the body itself.
     The spec documents the body as `model` (`service.openapi.document_bodies`).
     """
 
     async def dependency(request: Request) -> BodyT:
-        raw = await run_in_threadpool(loads, await request.body())
+        body = await request.body()
+        raw = loads(body) if len(body) <= INLINE_JSON else await run_in_threadpool(loads, body)
         try:
             return model.model_validate(raw)
         except ValidationError as exc:

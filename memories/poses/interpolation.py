@@ -71,7 +71,7 @@ def bucket_track(buckets: Sequence[Bucket]) -> tuple[np.ndarray, np.ndarray]:
             ts.append(np.array([b.next_t]))
             assert b.next_values is not None, "a bucket with a next time has its next sample"
             vs.append(b.next_values[None, :])
-    return np.concatenate(ts), np.vstack(vs)
+    return np.concatenate(ts), np.concatenate(vs)  # rows (n, 7) each: no per-array reshaping of vstack
 
 
 def sample_view(mode: str, v: View, time: float) -> list[float]:

@@ -393,17 +393,67 @@ def lookup_pose(ctx: MemoryContext, frame: str, t: float | None, spec: Mapping[s
     return answer.as_dict(), None
 
 
+Looked = tuple[Any, str | None]  # (pose dict, None) or (None, why)
+
+
+def _batch_of_frame(ctx: MemoryContext, frame: str, times: list[float], spec: Mapping[str, Any]) -> list[Any] | None:
+    """The pose dicts of one frame at many times from ONE vectorised lookup (`PoseService.poses`),
+    each as `lookup_pose` answers it; None when some time has no answer (or, without
+    `relative_to`, the times fall in trees of different roots): the caller then asks time by
+    time, so each refusal keeps its own reason."""
+    try:
+        service = ctx.pose_service()
+        name = frame_name(ctx, frame) or frame
+        relative_to = frame_name(ctx, spec.get("relative_to"))
+        if relative_to is None:
+            roots = {service.chain(name, None, t).relative_to for t in times}
+            if len(roots) != 1:
+                return None
+            relative_to = roots.pop()
+        path = service.poses(name, times, relative_to, spec.get("interpolation", "linear"))
+    except PoseError:
+        return None
+    positions, orientations, stale = path.position.tolist(), path.orientation.tolist(), path.stale_for.tolist()
+    return [
+        {
+            "frame": name,
+            "relative_to": path.relative_to,
+            "time": t,
+            "position": p,
+            "orientation": q,
+            "stale_for": s,
+            "interpolation": path.interpolation,
+        }
+        for t, p, q, s in zip(times, positions, orientations, stale, strict=True)
+    ]
+
+
+def lookup_poses(ctx: MemoryContext, asks: list[tuple[str, float | None]], spec: Mapping[str, Any]) -> list[Looked]:
+    """`lookup_pose` of each (frame, time), with one vectorised lookup per frame rather than one
+    lookup per row: the rows of a query share a frame (the base at the end of each put-down)."""
+    looked: list[Looked] = [(None, "the row has no time to look the pose up at")] * len(asks)
+    by_frame: dict[str, list[int]] = {}
+    for i, (frame, t) in enumerate(asks):
+        if t is not None:
+            by_frame.setdefault(frame, []).append(i)
+    for frame, where in by_frame.items():
+        times = [float(asks[i][1]) for i in where]  # type: ignore[arg-type]  # not None: grouped above
+        batch = _batch_of_frame(ctx, frame, times, spec)
+        for k, i in enumerate(where):
+            looked[i] = (batch[k], None) if batch is not None else lookup_pose(ctx, frame, times[k], spec)
+    return looked
+
+
 def with_pose(ctx: MemoryContext, rows: list[Row], spec: Mapping[str, Any]) -> list[Row]:
     """Each row with `pose` (+ `pose_error`); `participants` makes one row per matching object."""
+    targets = [(row, obj, frame) for row in rows for obj, frame in _pose_targets(ctx, row, spec)]
+    framed = [(frame, row.get("time")) for row, _, frame in targets if frame is not None]
+    looked = iter(lookup_poses(ctx, framed, spec))
     out: list[Row] = []
-    for row in rows:
-        for obj, frame in _pose_targets(ctx, row, spec):
-            if frame is None:
-                pose, error = None, f"object {obj!r} has no frame in this memory"
-            else:
-                pose, error = lookup_pose(ctx, frame, row.get("time"), spec)
-            extra = {"object": obj} if "participants" in spec else {}
-            out.append({**row, **extra, "pose": pose, **({"pose_error": error} if error else {})})
+    for row, obj, frame in targets:
+        pose, error = next(looked) if frame is not None else (None, f"object {obj!r} has no frame in this memory")
+        extra = {"object": obj} if "participants" in spec else {}
+        out.append({**row, **extra, "pose": pose, **({"pose_error": error} if error else {})})
     return out
 
 

@@ -21,6 +21,7 @@ from memories.query import examples as query_examples
 from memories.query import language, sparql
 from memories.store.base import VersionGone
 from memories.validation import loads
+from service import encodings
 from service.auth import reads
 from service.config import Settings
 from service.deps import store_for
@@ -73,8 +74,15 @@ def timed_out(kind: str, seconds: float, setting: str) -> Problem:
 
 
 # ------------------------------------------------------------------------------ routes
-@router.post("/query", summary="Run a JSON query (see memories/QUERY.md)", openapi_extra=reads())
-async def post_query(request: Request, body: QueryBody) -> dict[str, Any]:
+@router.post(
+    "/query",
+    summary="Run a JSON query (see memories/QUERY.md)",
+    openapi_extra=reads(),
+    response_class=encodings.Json,
+    responses=encodings.JSON_OBJECT,
+)
+async def post_query(request: Request, body: QueryBody) -> encodings.Json:
+    """The answer is plain data encoded once, by orjson (no response-model pass over its rows)."""
     settings = request.app.state.settings
     query = bounded(as_query(body), settings)
     app, store = request.app, store_for(request)
@@ -89,7 +97,7 @@ async def post_query(request: Request, body: QueryBody) -> dict[str, Any]:
             raise Problem.at(422, "Invalid query", exc.pointer, exc.detail, summary=str(exc), **exc.extra) from None
 
     try:
-        return await run_in_threadpool(run_with_timeout, answer, settings.query_timeout)
+        return encodings.Json(await run_in_threadpool(run_with_timeout, answer, settings.query_timeout))
     except Interrupted:
         raise timed_out("query", settings.query_timeout, "ROBOMEMORY_QUERY_TIMEOUT") from None
 
