@@ -117,6 +117,9 @@ def test_token_limited_to_memories(store: SQLiteStore) -> None:
         assert {r["memory"] for r in rows} == {"a"}
         query_b = {"memory": "b", "find": {"actions": {}}}
         assert c.post("/query", json=query_b, headers=bearer(only_a)).status_code == 403
+        for ghost in ({"memory": "ghost", "find": {"actions": {}}}, {"memory": "ghost", "find": {"events": {}}}):
+            assert c.post("/query", json=ghost, headers=bearer(only_a)).status_code == 403, "a 404 would tell"
+        assert c.get("/memories/ghost/events", headers=bearer(only_a)).status_code == 403
         sparql = {"memory": "b", "query": "ASK { ?s ?p ?o }"}
         assert c.post("/sparql", json=sparql, headers=bearer(only_a)).status_code == 403
         assert c.get("/analytics/errors?memory=b", headers=bearer(only_a)).status_code == 403

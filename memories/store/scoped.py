@@ -199,7 +199,10 @@ class ScopedStore(Store):
 
     def consistent(self, memory_id: str, read: Callable[[], T]) -> T:
         """The backend's own consistent read (MongoDB pins the memory's generations once for all
-        its parts); every read inside still goes through this view's checks."""
+        its parts); every read inside still goes through this view's checks. A memory outside
+        the token's ones is refused first, whether it exists or not (no 404 reveals an id)."""
+        if self.grant.ids is not None and memory_id not in self.grant.ids:
+            raise Forbidden(memory_id, "outside the memories this token may use")
         return self.inner.consistent(memory_id, read)
 
     def series_index(self, memory_id: str, kind: str | None = None) -> list[series.SeriesInfo]:
