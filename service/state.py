@@ -7,9 +7,10 @@ replaced memories age out of the bounded LRU. Nothing here needs an edit of `cre
 
 Several server processes share one store and nothing else, so a write through one must be seen
 by the next read through any other: each request reads the memory's revision, and a service's
-bucket reads check that revision in the same consistent read (`Store.consistent`), so a write
-that lands between the revision check and a cold bucket read raises `Replaced` instead of
-mixing versions; `with_poses` then answers from a fresh service (`reread`).
+bucket reads are pinned to its version (`Store.series_snapshot`: on MongoDB one `find` of the
+buckets of its generation, which proves the version by finding them all), so a write that lands
+between the revision check and a cold bucket read raises `Replaced` instead of mixing versions;
+`with_poses` then answers from a fresh service (`reread`).
 """
 
 from __future__ import annotations

@@ -51,10 +51,11 @@ start-up recovery run on first contact, so a service started while MongoDB is do
 and serves 503s until it is there.
 
 Query shapes. Bucket reads are one `find` per call: an `$or` whose branches pin memory, gen,
-kind, segment and a contiguous run of bucket indexes, hinted to the bucket index. Items queries
-are hinted too (ids, else types, else time, else upload order). The hints are documented MongoDB
-(`cursor.hint`) and keep plans bounded on servers whose planner would otherwise fall back to a
-collection scan for `$or` / `$in` (SecantusDB 0.7, the test server, does so unhinted).
+kind, segment and a contiguous run of bucket indexes, hinted to the bucket index (mongod then
+scans exactly those bounds). Items queries are plain conjunctions on (memory, gen) and the
+filters, unhinted: SecantusDB 0.7, the test server, plans them as bounded index scans, while a
+hinted query there walks the whole index and decodes every document (measured: 84 ms against
+1.7 ms for a 10-item memory among 3,000 items), and any `$or` is a collection scan.
 """
 
 from __future__ import annotations
@@ -619,8 +620,8 @@ class MongoStore(Store):
         coll = self._coll(kind)
 
         def read(gen: str) -> list[dict[str, Any]]:
-            query, hint = _items_query(memory_id, gen, types, t_min, t_max, ids)
-            docs = list(coll.find(query, {"seq": 1, "doc": 1}).hint(hint))
+            query = _items_query(memory_id, gen, types, t_min, t_max, ids)
+            docs = list(coll.find(query, {"seq": 1, "doc": 1}))
             docs.sort(key=lambda d: d["seq"])
             return [d["doc"] for d in docs]
 
@@ -791,25 +792,23 @@ def _items_query(
     t_min: float | None,
     t_max: float | None,
     ids: Collection[str] | None,
-) -> tuple[dict[str, Any], str]:
-    """Filter + the index to hint: the most selective filter given picks the index."""
+) -> dict[str, Any]:
+    """The filter, with no `$or` (an `$or` makes SecantusDB scan the collection): every index
+    of an items collection begins with (memory, gen), so whichever the planner takes is bounded
+    by the memory's own items."""
     q: dict[str, Any] = {"memory": memory_id, "gen": gen}
-    hint = "seq"
     if t_min is not None or t_max is not None:
         start: dict[str, Any] = {"$ne": None}  # items without an interval never match a time filter
         if t_max is not None:
             start["$lte"] = t_max
         q["start"] = start
         if t_min is not None:
-            q["$or"] = [{"end": {"$gte": t_min}}, {"end": None}]  # open end = +inf
-        hint = "start"
+            q["end"] = {"$not": {"$lt": t_min}}  # end >= t_min, or open (null: +inf)
     if types is not None:
         q["type"] = {"$in": list(types)}
-        hint = "type"
     if ids is not None:
         q["id"] = {"$in": list(ids)}
-        hint = "id"
-    return q, _index_name(ITEM_INDEXES[hint])
+    return q
 
 
 def _bucket_branches(memory_id: str, gen: str, refs: Sequence[tuple[str, int, int]]) -> list[dict[str, Any]]:
