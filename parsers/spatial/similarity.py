@@ -31,6 +31,10 @@ from scipy.optimize import linear_sum_assignment
 from parsers.spatial.esec import BLOCK_NAMES
 from parsers.spatial.vocab import BLOCKS
 
+#: bits per cell when a column of cells becomes one integer symbol (codes are < 32)
+SYMBOL_BITS = 5
+assert max(len(symbols) for symbols in BLOCKS.values()) <= 1 << SYMBOL_BITS
+
 
 @dataclass(frozen=True)
 class Encoded:
@@ -107,9 +111,19 @@ def _row_similarity(a_bytes: bytes, b_bytes: bytes) -> float:
     if a.shape[0] == 0 or b.shape[0] == 0:
         return 0.0
     short, long = (a, b) if a.shape[0] <= b.shape[0] else (b, a)
-    windows = np.lib.stride_tricks.sliding_window_view(long, short.shape[0])
-    value: float = 100.0 * float((windows == short).sum(1).max()) / long.shape[0]
-    return value
+    return 100.0 * best_alignment(short, long) / int(long.shape[0])
+
+
+def best_alignment(short: np.ndarray, long: np.ndarray) -> int:
+    """The most equal positions of `short` laid on `long` at any offset. Compressed rows are
+    short, and for them plain Python on lists beats numpy's per-call cost several times."""
+    m, n = short.shape[0], long.shape[0]
+    if m * n > 4096:
+        windows = np.lib.stride_tricks.sliding_window_view(long, m)
+        return int((windows == short).sum(1).max())
+    xs: list[int] = short.tolist()
+    ys: list[int] = long.tolist()
+    return max(sum(x == y for x, y in zip(xs, ys[o : o + m], strict=True)) for o in range(n - m + 1))
 
 
 def lcs_symbols(ka: np.ndarray, kb: np.ndarray) -> int:
@@ -118,6 +132,9 @@ def lcs_symbols(ka: np.ndarray, kb: np.ndarray) -> int:
     the dynamic programme (equal to `lcs_length` of the 0/1 match matrix, in C++)."""
     flat_a = ka.reshape(ka.shape[0], ka.shape[1], -1).transpose(1, 0, 2).reshape(ka.shape[1], -1)
     flat_b = kb.reshape(kb.shape[0], kb.shape[1], -1).transpose(1, 0, 2).reshape(kb.shape[1], -1)
+    if flat_a.shape[1] * SYMBOL_BITS <= 62:  # a column fits one integer: its digits are the cells
+        weights = np.int64(1 << SYMBOL_BITS) ** np.arange(flat_a.shape[1], dtype=np.int64)
+        return int(LCSseq.similarity((flat_a @ weights).tolist(), (flat_b @ weights).tolist()))
     symbols: dict[bytes, int] = {}
     sa = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_a)]
     sb = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_b)]
@@ -143,17 +160,27 @@ def row_similarities(a: Encoded, b: Encoded) -> np.ndarray:
     """ψ (rows of a, rows of b): row similarity averaged over the blocks, i.e. every relation
     row of the stacked ESEC matrix counts once, so each block weighs the same."""
     n_b = a.cells.shape[2]
-    psi = np.zeros((len(a.rows), len(b.rows)))
-    for ca, cb in zip(a.compressed, b.compressed, strict=True):
-        psi += np.array([[_row_similarity(ra, rb) for rb in cb] for ra in ca]).reshape(psi.shape)
-    arr: np.ndarray = psi / max(n_b, 1)
+    blocks = list(zip(a.compressed, b.compressed, strict=True))
+    psi = [
+        [sum(_row_similarity(ca[x], cb[y]) for ca, cb in blocks) for y in range(len(b.rows))]
+        for x in range(len(a.rows))
+    ]
+    arr: np.ndarray = np.array(psi, float).reshape(len(a.rows), len(b.rows)) / max(n_b, 1)
+    return arr
+
+
+@lru_cache(maxsize=1 << 12)
+def same_roles(a_rows: tuple[tuple[str, str], ...], b_rows: tuple[tuple[str, str], ...]) -> np.ndarray:
+    """1 where row x of a and row y of b are the same role pair (chains share few layouts)."""
+    arr = np.array([[x == y for y in b_rows] for x in a_rows], float).reshape(len(a_rows), len(b_rows))
+    arr.flags.writeable = False
     return arr
 
 
 def correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray, float]:
     """Row assignment maximising row similarity; returns rows of a, rows of b, spatial %."""
     psi = row_similarities(a, b)
-    same_role = np.array([[x == y for y in b.rows] for x in a.rows], float).reshape(psi.shape)
+    same_role = same_roles(a.rows, b.rows)
     # ties in row similarity are broken in favour of rows with the same role pair
     ra, rb = linear_sum_assignment(psi + 1e-3 * same_role, maximize=True)
     spatial = float(psi[ra, rb].sum()) / max(len(a.rows), len(b.rows), 1)
@@ -169,11 +196,19 @@ def role_correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray]
     )
 
 
+def _rows_of(e: Encoded, rows: np.ndarray) -> np.ndarray:
+    """The chain's cells of the given rows, equal neighbouring columns merged. Which columns
+    are equal does not depend on the order of the rows, so when every row is taken the chain,
+    deduplicated already, needs no second pass."""
+    cells = e.cells[rows]
+    return cells if len(rows) == e.cells.shape[0] else _dedupe_columns(cells)
+
+
 def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool) -> float:
     """100 * LCS of the column sequences of corresponding rows / longer length * coverage."""
     if len(ra) == 0:
         return 0.0
-    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
+    ka, kb = _rows_of(a, ra), _rows_of(b, rb)
     coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
     if soft:  # partial credit per column pair: the weighted dynamic programme
         length = lcs_length((ka[:, :, None, :] == kb[:, None, :, :]).mean(axis=(0, 3)))
