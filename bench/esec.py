@@ -220,7 +220,7 @@ def at_scale(quick: bool) -> dict[str, float]:
     base = [c for c, _ in kept]
     n_chains, n_exemplars = (100, 10_000) if quick else (1_000, 10_000)
     pool = variants(base, n_chains, rng)
-    sim._row_similarity.cache_clear()
+    sim.clear_caches()
     t0 = time.perf_counter()
     matrix = similarity_matrix(pool)
     matrix_s = time.perf_counter() - t0
@@ -251,6 +251,7 @@ def at_scale(quick: bool) -> dict[str, float]:
     model.predict(query)  # the exemplars encoded once, as a served model keeps them
     times = []
     for _ in range(1 if quick else 3):
+        sim.clear_caches()  # a new query: nothing it was compared with before is remembered
         t0 = time.perf_counter()
         model.predict(query)
         times.append(time.perf_counter() - t0)

@@ -36,16 +36,23 @@ SYMBOL_BITS = 5
 assert max(len(symbols) for symbols in BLOCKS.values()) <= 1 << SYMBOL_BITS
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Encoded:
-    """Integer view of an ESEC: cells (rows, columns, blocks), equal columns merged."""
+    """Integer view of an ESEC: cells (rows, columns, blocks), equal columns merged. Equal (and
+    hashed) by content, so results on one block of two chains can be cached."""
 
     rows: tuple[tuple[str, str], ...]
     cells: np.ndarray
 
-    @property
+    @cached_property
     def key(self) -> tuple[tuple[int, ...], tuple[tuple[str, str], ...], bytes]:
         return (self.cells.shape, self.rows, self.cells.tobytes())
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Encoded) and self.key == other.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
 
     @cached_property
     def compressed(self) -> tuple[tuple[bytes, ...], ...]:
@@ -160,12 +167,20 @@ def row_similarities(a: Encoded, b: Encoded) -> np.ndarray:
     """ψ (rows of a, rows of b): row similarity averaged over the blocks, i.e. every relation
     row of the stacked ESEC matrix counts once, so each block weighs the same."""
     n_b = a.cells.shape[2]
-    blocks = list(zip(a.compressed, b.compressed, strict=True))
-    psi = [
-        [sum(_row_similarity(ca[x], cb[y]) for ca, cb in blocks) for y in range(len(b.rows))]
-        for x in range(len(a.rows))
-    ]
-    arr: np.ndarray = np.array(psi, float).reshape(len(a.rows), len(b.rows)) / max(n_b, 1)
+    psi = np.zeros((len(a.rows), len(b.rows)))
+    for ca, cb in zip(a.compressed, b.compressed, strict=True):
+        psi = psi + _block_psi(ca, cb)
+    arr: np.ndarray = psi / max(n_b, 1)
+    return arr
+
+
+@lru_cache(maxsize=1 << 16)
+def _block_psi(a_rows: tuple[bytes, ...], b_rows: tuple[bytes, ...]) -> np.ndarray:
+    """Row similarities of one block of two chains (compressed rows): chains of one action
+    often share a whole block (the touching block of two demonstrations is the same SEC)."""
+    arr = np.array([[_row_similarity(x, y) for y in b_rows] for x in a_rows], float)
+    arr = arr.reshape(len(a_rows), len(b_rows))
+    arr.flags.writeable = False
     return arr
 
 
@@ -220,8 +235,21 @@ def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool)
 
 def per_block_temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray) -> float:
     """Mean over blocks of the temporal similarity of each block's own chain."""
-    n_b = a.cells.shape[2]
-    return float(np.mean([temporal(block(a, k), block(b, k), ra, rb, False) for k in range(n_b)]))
+    n_b = int(a.cells.shape[2])
+    rows_a, rows_b = tuple(ra.tolist()), tuple(rb.tolist())
+    return sum(_block_temporal(block(a, k), block(b, k), rows_a, rows_b) for k in range(n_b)) / n_b
+
+
+@lru_cache(maxsize=1 << 16)
+def _block_temporal(a: Encoded, b: Encoded, ra: tuple[int, ...], rb: tuple[int, ...]) -> float:
+    """`temporal` of one block's chains under a row correspondence, cached like `_block_psi`."""
+    return temporal(a, b, np.array(ra, int), np.array(rb, int), False)
+
+
+def clear_caches() -> None:
+    """Forget every cached row and block result (benchmarks time the first computation)."""
+    for cached in (_row_similarity, _block_psi, _block_temporal, same_roles):
+        cached.cache_clear()
 
 
 def _canonical(a: Encoded, b: Encoded) -> tuple[Encoded, Encoded]:
