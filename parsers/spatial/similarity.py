@@ -133,19 +133,38 @@ def best_alignment(short: np.ndarray, long: np.ndarray) -> int:
     return max(sum(x == y for x, y in zip(xs, ys[o : o + m], strict=True)) for o in range(n - m + 1))
 
 
+def column_ids(cells: np.ndarray) -> np.ndarray | None:
+    """(rows, columns[, blocks]) -> one integer per column whose digits are its cells, so two
+    columns are equal exactly when their integers are; None when a column has too many cells."""
+    flat = cells.reshape(cells.shape[0], cells.shape[1], -1).transpose(1, 0, 2).reshape(cells.shape[1], -1)
+    if flat.shape[1] * SYMBOL_BITS > 62:
+        return None
+    weights = np.int64(1 << SYMBOL_BITS) ** np.arange(flat.shape[1], dtype=np.int64)
+    ids: np.ndarray = flat.astype(np.int64) @ weights
+    return ids
+
+
 def lcs_symbols(ka: np.ndarray, kb: np.ndarray) -> int:
     """LCS of the column sequences of two (rows, columns[, blocks]) arrays where two columns match
     when every cell agrees: each distinct column becomes one symbol and rapidfuzz's LCSseq does
     the dynamic programme (equal to `lcs_length` of the 0/1 match matrix, in C++)."""
+    ids_a, ids_b = column_ids(ka), column_ids(kb)
+    if ids_a is not None and ids_b is not None:
+        return int(LCSseq.similarity(ids_a.tolist(), ids_b.tolist()))
     flat_a = ka.reshape(ka.shape[0], ka.shape[1], -1).transpose(1, 0, 2).reshape(ka.shape[1], -1)
     flat_b = kb.reshape(kb.shape[0], kb.shape[1], -1).transpose(1, 0, 2).reshape(kb.shape[1], -1)
-    if flat_a.shape[1] * SYMBOL_BITS <= 62:  # a column fits one integer: its digits are the cells
-        weights = np.int64(1 << SYMBOL_BITS) ** np.arange(flat_a.shape[1], dtype=np.int64)
-        return int(LCSseq.similarity((flat_a @ weights).tolist(), (flat_b @ weights).tolist()))
     symbols: dict[bytes, int] = {}
     sa = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_a)]
     sb = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_b)]
     return int(LCSseq.similarity(sa, sb))
+
+
+def merge_repeats(ids: np.ndarray) -> np.ndarray:
+    """A sequence with runs of one value merged (`_dedupe_columns` on column integers)."""
+    keep = np.ones(ids.shape[0], bool)
+    np.not_equal(ids[1:], ids[:-1], out=keep[1:])
+    arr: np.ndarray = ids[keep]
+    return arr
 
 
 def lcs_length(match: np.ndarray) -> float:
@@ -211,20 +230,18 @@ def role_correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray]
     )
 
 
-def _rows_of(e: Encoded, rows: np.ndarray) -> np.ndarray:
-    """The chain's cells of the given rows, equal neighbouring columns merged. Which columns
-    are equal does not depend on the order of the rows, so when every row is taken the chain,
-    deduplicated already, needs no second pass."""
-    cells = e.cells[rows]
-    return cells if len(rows) == e.cells.shape[0] else _dedupe_columns(cells)
-
-
 def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool) -> float:
     """100 * LCS of the column sequences of corresponding rows / longer length * coverage."""
     if len(ra) == 0:
         return 0.0
-    ka, kb = _rows_of(a, ra), _rows_of(b, rb)
     coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
+    ids_a, ids_b = (None, None) if soft else (column_ids(a.cells[ra]), column_ids(b.cells[rb]))
+    if ids_a is not None and ids_b is not None:  # the usual case, with columns as integers
+        ids_a, ids_b = merge_repeats(ids_a), merge_repeats(ids_b)
+        length = float(LCSseq.similarity(ids_a.tolist(), ids_b.tolist()))
+        share: float = 100.0 * length / max(int(ids_a.shape[0]), int(ids_b.shape[0])) * coverage
+        return share
+    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
     if soft:  # partial credit per column pair: the weighted dynamic programme
         length = lcs_length((ka[:, :, None, :] == kb[:, None, :, :]).mean(axis=(0, 3)))
     else:
