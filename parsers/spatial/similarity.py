@@ -31,17 +31,28 @@ from scipy.optimize import linear_sum_assignment
 from parsers.spatial.esec import BLOCK_NAMES
 from parsers.spatial.vocab import BLOCKS
 
+#: bits per cell when a column of cells becomes one integer symbol (codes are < 32)
+SYMBOL_BITS = 5
+assert max(len(symbols) for symbols in BLOCKS.values()) <= 1 << SYMBOL_BITS
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Encoded:
-    """Integer view of an ESEC: cells (rows, columns, blocks), equal columns merged."""
+    """Integer view of an ESEC: cells (rows, columns, blocks), equal columns merged. Equal (and
+    hashed) by content, so results on one block of two chains can be cached."""
 
     rows: tuple[tuple[str, str], ...]
     cells: np.ndarray
 
-    @property
+    @cached_property
     def key(self) -> tuple[tuple[int, ...], tuple[tuple[str, str], ...], bytes]:
         return (self.cells.shape, self.rows, self.cells.tobytes())
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Encoded) and self.key == other.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
 
     @cached_property
     def compressed(self) -> tuple[tuple[bytes, ...], ...]:
@@ -107,21 +118,53 @@ def _row_similarity(a_bytes: bytes, b_bytes: bytes) -> float:
     if a.shape[0] == 0 or b.shape[0] == 0:
         return 0.0
     short, long = (a, b) if a.shape[0] <= b.shape[0] else (b, a)
-    windows = np.lib.stride_tricks.sliding_window_view(long, short.shape[0])
-    value: float = 100.0 * float((windows == short).sum(1).max()) / long.shape[0]
-    return value
+    return 100.0 * best_alignment(short, long) / int(long.shape[0])
+
+
+def best_alignment(short: np.ndarray, long: np.ndarray) -> int:
+    """The most equal positions of `short` laid on `long` at any offset. Compressed rows are
+    short, and for them plain Python on lists beats numpy's per-call cost several times."""
+    m, n = short.shape[0], long.shape[0]
+    if m * n > 4096:
+        windows = np.lib.stride_tricks.sliding_window_view(long, m)
+        return int((windows == short).sum(1).max())
+    xs: list[int] = short.tolist()
+    ys: list[int] = long.tolist()
+    return max(sum(x == y for x, y in zip(xs, ys[o : o + m], strict=True)) for o in range(n - m + 1))
+
+
+def column_ids(cells: np.ndarray) -> np.ndarray | None:
+    """(rows, columns[, blocks]) -> one integer per column whose digits are its cells, so two
+    columns are equal exactly when their integers are; None when a column has too many cells."""
+    flat = cells.reshape(cells.shape[0], cells.shape[1], -1).transpose(1, 0, 2).reshape(cells.shape[1], -1)
+    if flat.shape[1] * SYMBOL_BITS > 62:
+        return None
+    weights = np.int64(1 << SYMBOL_BITS) ** np.arange(flat.shape[1], dtype=np.int64)
+    ids: np.ndarray = flat.astype(np.int64) @ weights
+    return ids
 
 
 def lcs_symbols(ka: np.ndarray, kb: np.ndarray) -> int:
     """LCS of the column sequences of two (rows, columns[, blocks]) arrays where two columns match
     when every cell agrees: each distinct column becomes one symbol and rapidfuzz's LCSseq does
     the dynamic programme (equal to `lcs_length` of the 0/1 match matrix, in C++)."""
+    ids_a, ids_b = column_ids(ka), column_ids(kb)
+    if ids_a is not None and ids_b is not None:
+        return int(LCSseq.similarity(ids_a.tolist(), ids_b.tolist()))
     flat_a = ka.reshape(ka.shape[0], ka.shape[1], -1).transpose(1, 0, 2).reshape(ka.shape[1], -1)
     flat_b = kb.reshape(kb.shape[0], kb.shape[1], -1).transpose(1, 0, 2).reshape(kb.shape[1], -1)
     symbols: dict[bytes, int] = {}
     sa = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_a)]
     sb = [symbols.setdefault(c.tobytes(), len(symbols)) for c in np.ascontiguousarray(flat_b)]
     return int(LCSseq.similarity(sa, sb))
+
+
+def merge_repeats(ids: np.ndarray) -> np.ndarray:
+    """A sequence with runs of one value merged (`_dedupe_columns` on column integers)."""
+    keep = np.ones(ids.shape[0], bool)
+    np.not_equal(ids[1:], ids[:-1], out=keep[1:])
+    arr: np.ndarray = ids[keep]
+    return arr
 
 
 def lcs_length(match: np.ndarray) -> float:
@@ -145,15 +188,33 @@ def row_similarities(a: Encoded, b: Encoded) -> np.ndarray:
     n_b = a.cells.shape[2]
     psi = np.zeros((len(a.rows), len(b.rows)))
     for ca, cb in zip(a.compressed, b.compressed, strict=True):
-        psi += np.array([[_row_similarity(ra, rb) for rb in cb] for ra in ca]).reshape(psi.shape)
+        psi = psi + _block_psi(ca, cb)
     arr: np.ndarray = psi / max(n_b, 1)
+    return arr
+
+
+@lru_cache(maxsize=1 << 16)
+def _block_psi(a_rows: tuple[bytes, ...], b_rows: tuple[bytes, ...]) -> np.ndarray:
+    """Row similarities of one block of two chains (compressed rows): chains of one action
+    often share a whole block (the touching block of two demonstrations is the same SEC)."""
+    arr = np.array([[_row_similarity(x, y) for y in b_rows] for x in a_rows], float)
+    arr = arr.reshape(len(a_rows), len(b_rows))
+    arr.flags.writeable = False
+    return arr
+
+
+@lru_cache(maxsize=1 << 12)
+def same_roles(a_rows: tuple[tuple[str, str], ...], b_rows: tuple[tuple[str, str], ...]) -> np.ndarray:
+    """1 where row x of a and row y of b are the same role pair (chains share few layouts)."""
+    arr = np.array([[x == y for y in b_rows] for x in a_rows], float).reshape(len(a_rows), len(b_rows))
+    arr.flags.writeable = False
     return arr
 
 
 def correspondence(a: Encoded, b: Encoded) -> tuple[np.ndarray, np.ndarray, float]:
     """Row assignment maximising row similarity; returns rows of a, rows of b, spatial %."""
     psi = row_similarities(a, b)
-    same_role = np.array([[x == y for y in b.rows] for x in a.rows], float).reshape(psi.shape)
+    same_role = same_roles(a.rows, b.rows)
     # ties in row similarity are broken in favour of rows with the same role pair
     ra, rb = linear_sum_assignment(psi + 1e-3 * same_role, maximize=True)
     spatial = float(psi[ra, rb].sum()) / max(len(a.rows), len(b.rows), 1)
@@ -173,8 +234,14 @@ def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool)
     """100 * LCS of the column sequences of corresponding rows / longer length * coverage."""
     if len(ra) == 0:
         return 0.0
-    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
     coverage = len(ra) / max(a.cells.shape[0], b.cells.shape[0])
+    ids_a, ids_b = (None, None) if soft else (column_ids(a.cells[ra]), column_ids(b.cells[rb]))
+    if ids_a is not None and ids_b is not None:  # the usual case, with columns as integers
+        ids_a, ids_b = merge_repeats(ids_a), merge_repeats(ids_b)
+        length = float(LCSseq.similarity(ids_a.tolist(), ids_b.tolist()))
+        share: float = 100.0 * length / max(int(ids_a.shape[0]), int(ids_b.shape[0])) * coverage
+        return share
+    ka, kb = _dedupe_columns(a.cells[ra]), _dedupe_columns(b.cells[rb])
     if soft:  # partial credit per column pair: the weighted dynamic programme
         length = lcs_length((ka[:, :, None, :] == kb[:, None, :, :]).mean(axis=(0, 3)))
     else:
@@ -185,8 +252,21 @@ def temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray, soft: bool)
 
 def per_block_temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray) -> float:
     """Mean over blocks of the temporal similarity of each block's own chain."""
-    n_b = a.cells.shape[2]
-    return float(np.mean([temporal(block(a, k), block(b, k), ra, rb, False) for k in range(n_b)]))
+    n_b = int(a.cells.shape[2])
+    rows_a, rows_b = tuple(ra.tolist()), tuple(rb.tolist())
+    return sum(_block_temporal(block(a, k), block(b, k), rows_a, rows_b) for k in range(n_b)) / n_b
+
+
+@lru_cache(maxsize=1 << 16)
+def _block_temporal(a: Encoded, b: Encoded, ra: tuple[int, ...], rb: tuple[int, ...]) -> float:
+    """`temporal` of one block's chains under a row correspondence, cached like `_block_psi`."""
+    return temporal(a, b, np.array(ra, int), np.array(rb, int), False)
+
+
+def clear_caches() -> None:
+    """Forget every cached row and block result (benchmarks time the first computation)."""
+    for cached in (_row_similarity, _block_psi, _block_temporal, same_roles):
+        cached.cache_clear()
 
 
 def _canonical(a: Encoded, b: Encoded) -> tuple[Encoded, Encoded]:
