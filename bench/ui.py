@@ -21,7 +21,10 @@ and browser, is the same page over 10 memories (1,000 actions), or a 100-action 
 
 Every load but the warm one is cold: a fresh browser context, empty caches, Plotly's bundle
 fetched, parsed and run. Times run from navigation to the page's mark attribute; navigation
-returns on commit, so they are not padded up to the load event. One more cold load of the big
+returns on commit, so they are not padded up to the load event. The page sets `usable` right
+after Plotly drew the timeline; Playwright polls for it on animation frames, so the time
+includes the next frame, the one that shows the WebGL canvas (in headless Chromium without a
+GPU, SwiftShader compiles the shaders and rasterises it: a fixed cost of a few hundred ms). One more cold load of the big
 memory page prints its phases from the page's own performance marks (`rm:*`: data fetched, tree
 drawn, Plotly evaluated, timeline drawn). Median of several loads (one with --quick). The last
 line is `key=value` figures.
