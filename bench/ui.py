@@ -21,13 +21,15 @@ and browser, is the same page over 10 memories (1,000 actions), or a 100-action 
 
 Every load but the warm one is cold: a fresh browser context, empty caches, Plotly's bundle
 fetched, parsed and run. Times run from navigation to the page's mark attribute; navigation
-returns on commit, so they are not padded up to the load event. The page sets `usable` right
-after Plotly drew the timeline; Playwright polls for it on animation frames, so the time
-includes the next frame, the one that shows the WebGL canvas (in headless Chromium without a
-GPU, SwiftShader compiles the shaders and rasterises it: a fixed cost of a few hundred ms). One more cold load of the big
-memory page prints its phases from the page's own performance marks (`rm:*`: data fetched, tree
-drawn, Plotly evaluated, timeline drawn). Median of several loads (one with --quick). The last
-line is `key=value` figures.
+returns on commit, so they are not padded up to the load event. The memory page marks `tree`
+and `usable` once the frame that shows them is painted (the task after that frame's animation
+frame: in headless Chromium without a GPU that includes SwiftShader compiling the WebGL
+shaders and rasterising the canvas, a few hundred ms), and sets a performance mark at that
+moment: its time on the page's clock is taken, not the moment Playwright's polling (every
+few hundred ms while the page is busy) sees the attribute. One more cold load of the big memory
+page prints its phases from the page's `rm:*` marks (data fetched, tree painted, Plotly
+evaluated, timeline drawn, usable) and when Playwright saw it. Median of several loads (one
+with --quick). The last line is `key=value` figures.
 """
 
 from __future__ import annotations
@@ -184,26 +186,38 @@ def fill(store: SQLiteStore) -> list[str]:
     return ids
 
 
+#: the page's own clock: when its `rm:<mark>` performance mark was set (ms since the epoch), or null
+MARKED_AT = """(name) => {
+  const m = performance.getEntriesByName(name)[0];
+  return m ? performance.timeOrigin + m.startTime : null;
+}"""
+
+
 def load_page(context: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
     """Seconds from navigation to `main[data-<mark>]` in a new page of `context`, and the page's
-    own `rm:*` performance marks (seconds from its navigation start). Navigation returns on
-    commit, so the time is to the mark, not to the load event."""
+    own `rm:*` performance marks (seconds from its navigation start; `seen` is when Playwright
+    saw the mark attribute). Navigation returns on commit, so the time is to the mark, not to
+    the load event. Where the page also sets a performance mark `rm:<mark>` (the memory page,
+    after the frame that shows what it marks is painted), that moment on the page's clock is
+    the time; otherwise the moment Playwright's polling sees the attribute (later, by up to
+    its polling interval)."""
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    t0 = time.perf_counter()
+    t0, wall = time.perf_counter(), time.time()
     page.goto(url, wait_until="commit")
     page.wait_for_selector(f"main[data-{mark}]", state="attached", timeout=60_000)
-    elapsed = time.perf_counter() - t0
+    seen = time.perf_counter() - t0
     n = page.locator(check).count()
     marks = page.evaluate(
         "Object.fromEntries(performance.getEntriesByType('mark').filter((m) => m.name.startsWith('rm:'))"
         ".map((m) => [m.name.slice(3), m.startTime / 1000]))"
     )
+    marked_at = page.evaluate(MARKED_AT, f"rm:{mark}")
     page.close()
     if errors or n == 0:
         raise RuntimeError(f"{url}: {errors or 'nothing rendered'}")
-    return elapsed, marks
+    return (seen if marked_at is None else marked_at / 1000 - wall), {**marks, "seen": seen}
 
 
 def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> float:

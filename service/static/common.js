@@ -220,11 +220,26 @@ const RM = (() => {
   }
 
   const PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"];
-  const PLOTLY_CONFIG = { responsive: true, displaylogo: false };
+  /** WebGL canvases at the screen's pixel ratio: Plotly's default, 2, gives a 1× screen four
+   *  times the pixels to draw (slow without a GPU, as in headless Chromium), with no gain. */
+  const PLOTLY_CONFIG = { responsive: true, displaylogo: false, plotGlPixelRatio: Math.min(4, Math.max(1, window.devicePixelRatio || 1)) };
 
   /** Plotly's URL, named by its content hash (base.html), so that it is cached for good. */
   const PLOTLY_URL = (document.currentScript && document.currentScript.dataset.plotly) || "/ui/static/vendor/plotly.min.js";
   let plotlyLoading = null;
+
+  /** Resolves once Plotly's bundle has been fetched (a page preloads it), without running it:
+   *  its resource timing entry appears when the response is complete. */
+  function plotlyFetched() {
+    const url = new URL(PLOTLY_URL, location.href).href;
+    return new Promise((resolve) => {
+      const watch = new PerformanceObserver((list) => {
+        if (list.getEntriesByName(url).length) { watch.disconnect(); resolve(); }
+      });
+      watch.observe({ type: "resource", buffered: true });
+    });
+  }
+
   /** Plotly, loading its bundle on first use: parsing it takes the browser's main thread for a
    *  while, so a page draws what needs no chart first and asks for Plotly after. */
   function plotly() {
@@ -241,6 +256,11 @@ const RM = (() => {
     return plotlyLoading;
   }
 
+  /** Resolves after the next frame is painted (its animation frame, then a task after it). */
+  function painted() {
+    return new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve)));
+  }
+
   /** Resolves once the page marks itself usable (`main[data-usable]`, or at once on a page
    *  without that mark): sections below the fold wait for it, so that their requests do not
    *  compete with what the user sees first. */
@@ -254,8 +274,8 @@ const RM = (() => {
   }
 
   return {
-    whenUsable, fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
+    whenUsable, painted, fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
     parseTime, fmtTime, fmtNum, fmtSeconds, selectionForm, scopeText, memoryNames, memoryLabel, memoryOptions,
-    PALETTE, PLOTLY_CONFIG, plotly,
+    PALETTE, PLOTLY_CONFIG, plotly, plotlyFetched,
   };
 })();

@@ -393,10 +393,13 @@
   // ------------------------------------------------------------------ load
   async function load() {
     RM.say("status", "Loading…");
-    // Plotly's bundle is fetched and evaluated while the server reads the timeline: the two
-    // overlap instead of following each other (the tree still needs no chart library).
-    const plotly = RM.plotly();
-    const [h, tl] = await Promise.all([RM.fetchJSON(`/memories/${ENC}`), RM.fetchJSON(`/analytics/memories/${ENC}/timeline`)]);
+    // Plotly's bundle downloads while the server reads the timeline (memory.html preloads it).
+    // Running it takes the main thread for a while: if the bundle is in first, it runs while the
+    // data is still on its way; if the data is in first, the tree is drawn and painted first.
+    const loading = Promise.all([RM.fetchJSON(`/memories/${ENC}`), RM.fetchJSON(`/analytics/memories/${ENC}/timeline`)]);
+    const first = await Promise.race([loading.then(() => "data"), RM.plotlyFetched().then(() => "plotly")]);
+    if (first === "plotly") RM.plotly();
+    const [h, tl] = await loading;
     performance.mark("rm:data");
     if (!h.ok || !tl.ok) {
       RM.say("status", `Could not load the memory: ${RM.problemText((h.ok ? tl : h).problem)}`, "error");
@@ -418,21 +421,25 @@
       `${RM.fmtNum(c.events || 0)} events`].filter(Boolean).join(" · ");
     RM.say("status", "");
     indexActions();
-    drawTree();  // needs no chart library: there before Plotly is loaded and parsed
-    document.getElementById("main").dataset.tree = "true";
-    performance.mark("rm:tree");
-    await new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve)));  // let the tree paint
-    await plotly;
-    performance.mark("rm:plotly");
-    drawGantt();
-    performance.mark("rm:timeline");
-    document.getElementById("main").dataset.usable = "true";  // tree and timeline drawn
+    drawTree();  // needs no chart library: usable before Plotly is in
     if (tree) {
       document.getElementById("expand-all").addEventListener("click", () => tree.expandAll());
       document.getElementById("collapse-all").addEventListener("click", () => tree.collapseAll());
       document.getElementById("expand-failed").addEventListener("click", showFailures);
     }
-    window.addEventListener("hashchange", onHash);
+    // Marks (bench/ui.py reads them): `rm:tree` and `rm:usable` once the frame showing the tree,
+    // then the tree and the timeline, is painted; `rm:timeline` when Plotly has drawn it.
+    await RM.painted();
+    performance.mark("rm:tree");
+    document.getElementById("main").dataset.tree = "true";
+    await RM.plotly();
+    performance.mark("rm:plotly");
+    drawGantt();
+    performance.mark("rm:timeline");
+    await RM.painted();
+    performance.mark("rm:usable");
+    document.getElementById("main").dataset.usable = "true";  // tree and timeline drawn and shown
+    window.addEventListener("hashchange", onHash);  // the timeline above the tree has its height now
     onHash();
     await setupAgreement();
     const scene = setupScene();  // its own ready flag (#scene3d[data-ready]): the page need not wait for WebGL
