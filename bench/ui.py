@@ -15,8 +15,8 @@ synthetic CRAM-like log of as many actions without the shared data), imported ov
 (`memory_page_ready_s`: its tree and its WebGL timeline drawn, target <= 1.5 s;
 `memory_page_tree_s`: the action tree alone, which needs no chart library;
 `memory_page_complete_s`, not with --quick: the trajectory and relations too;
-`memory_page_warm_s`: tree and timeline for a returning visitor, whose browser keeps the
-content-hashed static files and their compiled code). The baseline, in the same process
+`memory_page_warm_s`: tree and timeline for a returning visitor, whose browser profile keeps
+the content-hashed static files and V8's compiled code of them). The baseline, in the same process
 and browser, is the same page over 10 memories (1,000 actions), or a 100-action log.
 
 Every load but the warm one is cold: a fresh browser context, empty caches, Plotly's bundle
@@ -52,7 +52,7 @@ from memories.store.sqlite import SQLiteStore  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from service.app import create_app  # noqa: E402
 from service.config import Settings  # noqa: E402
-from tests.browser import launch, serving  # noqa: E402
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, launch, serving  # noqa: E402
 
 ACTION_TYPES = ("Navigating", "Grasping", "Lifting", "Placing", "Perceiving", "Opening", "Closing", "Pouring")
 FAILURE_TYPES = (
@@ -67,6 +67,7 @@ FAILURE_TYPES = (
 )
 GOALS = ("PICKED", "PUT", "IN-HAND", "SEEN", "OPENED")
 MEMORIES, ACTIONS_PER_MEMORY, BASELINE_MEMORIES = 100, 100, 10
+VIEWPORT = {"width": 1280, "height": 800}
 
 
 def synthetic(memory_id: str, n_actions: int, rng: random.Random) -> dict[str, Any]:
@@ -227,7 +228,7 @@ def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> fl
 
 
 def cold_load(browser: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context = browser.new_context(viewport=VIEWPORT)
     try:
         return load_page(context, url, check, mark)
     finally:
@@ -238,16 +239,21 @@ def median_time(browser: Any, url: str, check: str, repeats: int, mark: str = "r
     return statistics.median(time_to_ready(browser, url, check, mark) for _ in range(repeats))
 
 
-def warm_time(browser: Any, url: str, check: str, repeats: int, mark: str) -> float:
-    """Median seconds to the mark for a returning visitor: one context that loaded the page
-    twice before, so its HTTP cache holds the static files and V8 their compiled code."""
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
-    try:
-        for _ in range(2):
-            load_page(context, url, check, mark)
-        return statistics.median(load_page(context, url, check, mark)[0] for _ in range(repeats))
-    finally:
-        context.close()
+def warm_time(playwright: Any, url: str, check: str, repeats: int, mark: str) -> float:
+    """Median seconds to the mark for a returning visitor: a browser with a profile on disk (as
+    a user's is; a fresh context keeps no compiled code) that loaded the page three times, so
+    its HTTP cache holds the static files and its code cache what V8 compiled of them (Chromium
+    keeps a script's code from its second run on)."""
+    with tempfile.TemporaryDirectory() as profile:
+        context = playwright.chromium.launch_persistent_context(
+            profile, executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True, viewport=VIEWPORT
+        )
+        try:
+            for _ in range(3):
+                load_page(context, url, check, mark)
+            return statistics.median(load_page(context, url, check, mark)[0] for _ in range(repeats))
+        finally:
+            context.close()
 
 
 def main() -> None:
@@ -292,9 +298,7 @@ def main() -> None:
                     "memory_page_tree_s": median_time(
                         browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "tree"
                     ),
-                    "memory_page_warm_s": warm_time(
-                        browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "usable"
-                    ),
+                    "memory_page_warm_s": warm_time(p, f"{base}/ui/memories/{big}", "#tree li", repeats, "usable"),
                 }
                 _, phases = cold_load(browser, f"{base}/ui/memories/{big}", "#tree li", "usable")
                 if not args.quick:
