@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -28,14 +29,20 @@ NPZ = "application/x-npz"
 ARROW = "application/vnd.apache.arrow.stream"
 
 
+def json_bytes(content: Any) -> bytes:
+    """Plain data (numpy arrays too) as JSON, by orjson."""
+    return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 class Json(Response):
     """A JSON answer encoded once, by orjson (numpy arrays too), for routes that build their
-    answer as plain data: no response-model validation pass, no second encoder."""
+    answer as plain data: no response-model validation pass, no second encoder. JSON already
+    encoded (bytes) goes out as it is."""
 
     media_type = JSON
 
     def render(self, content: Any) -> bytes:
-        return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+        return content if isinstance(content, bytes) else json_bytes(content)
 
 
 #: what a route answering `Json` declares, for the OpenAPI document
@@ -48,11 +55,30 @@ def to_json(columns: Columns, scalars: Scalars) -> bytes:
     return orjson.dumps({**scalars, **plain}, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
+def npy_member(arr: np.ndarray) -> tuple[bytes, memoryview | bytes]:
+    """An array as the `.npy` file `np.save` writes: numpy's header, then the array's bytes, as
+    a view of its own memory where it has a plain layout (no copy of a million poses)."""
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(head, np.lib.format.header_data_from_array_1_0(arr))
+    plain = arr.ndim > 0 and arr.flags.c_contiguous and arr.dtype.kind in "fiub"
+    return head.getvalue(), memoryview(arr.reshape(-1)).cast("B") if plain else arr.tobytes()
+
+
 def to_npz(columns: Columns, scalars: Scalars) -> bytes:
-    """One array per column; the scalars as a JSON string array `meta` (np.load needs no pickle)."""
+    """One array per column; the scalars as a JSON string array `meta` (np.load needs no pickle).
+
+    What `np.savez` writes (stored, not compressed), but each member goes into the archive
+    straight from the array's memory: `np.savez` copies every array in chunks on the way, which
+    for a batch of a million poses costs more than the archive's checksum."""
+    arrays = {"meta": np.array(json.dumps(dict(scalars)))}
+    arrays.update({k: np.ascontiguousarray(v.astype(str) if v.dtype == object else v) for k, v in columns.items()})
     buf = io.BytesIO()
-    arrays = {k: (v.astype(str) if v.dtype == object else v) for k, v in columns.items()}
-    np.savez(buf, meta=np.array(json.dumps(dict(scalars))), **arrays)
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for name, arr in arrays.items():
+            head, data = npy_member(arr)
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                member.write(head)
+                member.write(data)
     return buf.getvalue()
 
 

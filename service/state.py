@@ -17,14 +17,16 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 from fastapi import FastAPI
 
 from memories.poses import PoseService
 from memories.query import sparql
-from memories.query.narrative import Selection, kept
+from memories.query.narrative import Selection, kept, page_of
 from memories.store.base import MemoryNotFound, Store, reread
+from service.encodings import json_bytes
 
 V = TypeVar("V")
 
@@ -113,21 +115,46 @@ def pose_service(app: FastAPI, store: Store, memory_id: str) -> PoseService:
 LISTINGS_KEPT = 64
 
 
+#: how many encoded pages a kept listing holds (page rows of 100 items are some 30 kB)
+PAGES_KEPT = 16
+
+
+@dataclass
+class Listing:
+    """What `narrative.kept` selected in one version of a memory, with the pages asked of it
+    encoded once: paging through a listing, or polling one page, builds and encodes each page
+    once (the version is in the cache key, so a write is seen at the next request)."""
+
+    found: list
+    objects: dict
+    pages: dict[tuple[int, int], bytes] = field(default_factory=dict)
+
+    def page(self, offset: int, limit: int) -> bytes:
+        """The JSON of one page (`narrative.page_of`)."""
+        body = self.pages.get((offset, limit))
+        if body is None:
+            body = json_bytes(page_of(self.found, self.objects, offset, limit))
+            if len(self.pages) < PAGES_KEPT:
+                self.pages[(offset, limit)] = body
+        return body
+
+
 def listing(
     app: FastAPI, store: Store, memory_id: str, what: str, sel: Selection, build: bool = True
-) -> tuple[list, dict] | None:
+) -> Listing | None:
     """`narrative.kept(...)` of the memory's current version, kept per (memory, revision, what,
     selection): paging through a listing decodes and sorts its items once, not once a page.
     The revision is read first and the items after it, in one read transaction where the store
     has them, so an entry never holds a version older than its key (at worst a newer one, of a
     write that raced the read: what the next revision check finds anyway). 404 if unknown.
-    `build=False`: None unless it is kept already (a caller on the event loop asks this first)."""
+    `build=False`: None unless it is kept already (a caller on the event loop asks this first;
+    one revision read, no transaction around it)."""
     cache = app_state(app, "listings", lambda: KeyedCache(LISTINGS_KEPT))
+    if not build:
+        return cache.peek((memory_key(store, memory_id), what, sel))
     with store.snapshot():
         key = (memory_key(store, memory_id), what, sel)
-        if not build:
-            return cache.peek(key)
-        return cache.get(key, lambda: kept(store, memory_id, what, sel))
+        return cache.get(key, lambda: Listing(*kept(store, memory_id, what, sel)))
 
 
 def sparql_pool(app: FastAPI) -> sparql.SparqlPool:

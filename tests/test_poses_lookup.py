@@ -224,6 +224,24 @@ def test_batch_equals_single_lookups(tmp_path):
         ps.poses("cup", [T0 - 1, T0 + 1], "map")
 
 
+def test_dense_batches_in_order_equal_single_lookups(tmp_path):
+    """Times in order (a window `every` dt): step mode composes each distinct pose once and
+    repeats it over the times it holds for; times exactly at a change of the tree take the tree
+    from then on. Out of order, the same answers come back in the order asked."""
+    ps = reparented(tmp_path)
+    changes = np.asarray(ps.tree.change_times)
+    dense = np.concatenate([np.linspace(T0, T0 + 40, 4001), changes, changes])
+    for times in (np.sort(dense), dense[::-1]):
+        for mode in ("step", "linear"):
+            batch = ps.poses("cup", times, "map", mode)
+            assert np.array_equal(batch.t, times)
+            for k in [*range(0, times.size, 89), *np.flatnonzero(np.isin(times, changes)).tolist()]:
+                one = ps.pose("cup", times[k], "map", mode)
+                assert np.allclose(batch.position[k], one.position), (mode, times[k] - T0)
+                assert np.allclose(batch.orientation[k], one.orientation)
+                assert np.isclose(batch.stale_for[k], one.stale_for)
+
+
 def test_trajectory_union_of_chain_sample_times_and_resampling(tmp_path):
     ps = reparented(tmp_path)
     traj = ps.trajectory("cup", "map", T0 - 5, T0 + 20, interpolation="step")

@@ -203,8 +203,9 @@ class PoseService:
         times = np.asarray(times, dtype=np.float64).ravel()
         if times.size == 0:
             raise ValueError("no times given")
-        order = np.argsort(times, kind="stable")
-        ts = times[order]
+        # times in order (a window `every` dt, a trajectory) need no sort and no scatter back
+        order = None if bool(np.all(times[1:] >= times[:-1])) else np.argsort(times, kind="stable")
+        ts = times if order is None else times[order]
         if relative_to is None:
             relative_to = self.chain(frame, None, float(ts[0])).relative_to
         groups = self._epoch_groups(frame, relative_to, ts)
@@ -213,9 +214,14 @@ class PoseService:
         position = np.empty((ts.size, 3))
         orientation = np.empty((ts.size, 4))
         stale = np.zeros(ts.size)
+        if len(groups) == 1 and order is None:  # one tree all along: the arrays as computed
+            p, q, s = _evaluate(groups[0][0], ts, mode, buckets)
+            return Trajectory(frame, relative_to, mode, times, np.ascontiguousarray(p), np.ascontiguousarray(q), s)
         for chain, sl in groups:
             p, q, s = _evaluate(chain, ts[sl], mode, buckets)
             position[sl], orientation[sl], stale[sl] = p, q, s
+        if order is None:
+            return Trajectory(frame, relative_to, mode, times, position, orientation, stale)
         out_p, out_q, out_s = (np.empty_like(a) for a in (position, orientation, stale))
         out_p[order], out_q[order], out_s[order] = position, orientation, stale
         return Trajectory(frame, relative_to, mode, times, out_p, out_q, out_s)
@@ -276,10 +282,10 @@ class PoseService:
         return min(i.t_first for i in infos), max(i.t_last for i in infos)
 
     def _epoch_groups(self, frame: str, relative_to: str, ts: np.ndarray) -> list[tuple[Chain, slice]]:
-        """Sorted times cut where the tree may change, with the chain in force in each piece."""
-        epochs = np.searchsorted(self.tree.change_times, ts, side="right")
-        cuts = np.flatnonzero(np.diff(epochs)) + 1
-        bounds = [0, *cuts.tolist(), ts.size]
+        """Sorted times cut where the tree may change, with the chain in force in each piece (the
+        few change times are looked up among the times, not every time among them)."""
+        cuts = np.searchsorted(ts, np.asarray(self.tree.change_times, dtype=np.float64), side="left")
+        bounds = sorted({0, ts.size, *cuts.tolist()})
         return [
             (self.chain(frame, relative_to, float(ts[a])), slice(a, b))
             for a, b in zip(bounds[:-1], bounds[1:], strict=True)
@@ -291,7 +297,7 @@ class PoseService:
         if times.size == 0:
             return mask
         epochs = np.searchsorted(self.tree.change_times, times, side="right")
-        for e in np.unique(epochs):
+        for e in np.flatnonzero(np.bincount(epochs)):  # the epochs present (a hash `unique` costs 10x)
             sel = epochs == e
             try:
                 self.chain(frame, relative_to, float(times[sel][0]))
@@ -328,10 +334,14 @@ class PoseService:
 
 
 def _level_refs(info: SeriesInfo, ts: np.ndarray) -> list[Ref]:
-    """The buckets of one level that sorted times `ts` fall into (distinct, ascending)."""
-    idx = np.searchsorted(info.bucket_t_first, ts, side="right") - 1
-    first = idx[np.flatnonzero(np.diff(idx)) + 1] if idx.size > 1 else idx[:0]
-    return [("pose", info.segment, int(k)) for k in (idx[:1].tolist() + first.tolist())]
+    """The buckets of one level that sorted times `ts` fall into (distinct, ascending).
+
+    Bucket k holds the times in [first[k], first[k+1]) (k = -1: before the first bucket). The
+    bucket starts are looked up among the times rather than each time among the starts: a few
+    dozen binary searches, not a million."""
+    starts = np.searchsorted(ts, np.asarray(info.bucket_t_first, dtype=np.float64), side="left")
+    counts = np.diff(np.concatenate(([0], starts, [ts.size])))  # times in bucket -1, 0, 1, ...
+    return [("pose", info.segment, int(k)) for k in (np.flatnonzero(counts) - 1).tolist()]
 
 
 def _sample_level(info: SeriesInfo, ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]) -> np.ndarray:
@@ -355,10 +365,40 @@ def _compose_levels(
 def _evaluate(
     chain: Chain, ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses (n, 3), (n, 4) and `stale_for` (n,) of the chain at sorted times `ts`.
+
+    In step mode the pose only changes where some level moves on to its next sample: a dense
+    batch (a million times over a few thousand samples) composes each distinct pose once, at
+    the first time it holds, and repeats it over the times it holds for."""
+    t_last = min((info.t_last for info in chain.levels), default=np.inf)
+    stale = np.maximum(ts - t_last, 0.0)  # the latest last sample over the levels: max(t - t_last)
+    if mode == "step":
+        starts = _step_starts(chain, ts, buckets)
+        if 2 * starts.size <= ts.size:
+            p, q = _compose_chain(chain, ts[starts], mode, buckets)
+            held = np.diff(np.append(starts, ts.size))
+            return np.repeat(p, held, axis=0), np.repeat(q, held, axis=0), stale
+    p, q = _compose_chain(chain, ts, mode, buckets)
+    return p, q, stale
+
+
+def _compose_chain(chain: Chain, ts: np.ndarray, mode: str, buckets: dict[Ref, Bucket]) -> transforms.Pose:
     up = _compose_levels(chain.up, ts, mode, buckets)
     if chain.down:
         up = transforms.between(_compose_levels(chain.down, ts, mode, buckets), up)
-    stale = np.zeros(ts.size)
+    return up
+
+
+def _step_starts(chain: Chain, ts: np.ndarray, buckets: dict[Ref, Bucket]) -> np.ndarray:
+    """Indices into sorted `ts` where some level's latest sample changes (0 first): in step mode
+    the pose is the same from one of them up to the next."""
+    cuts = [np.zeros(1, dtype=np.intp)]
     for info in chain.levels:
-        stale = np.maximum(stale, ts - info.t_last)
-    return up[0], up[1], stale
+        level = [buckets[r] for r in _level_refs(info, ts)]
+        nexts = [np.array([b.next_t]) for b in level if b.next_t is not None]  # the copied next samples
+        sample_times = np.concatenate([b.t for b in level] + nexts)
+        cuts.append(np.searchsorted(ts, sample_times, side="left"))
+    marks = np.zeros(ts.size + 1, dtype=bool)  # cuts at ts.size (after the last time) fall off
+    for c in cuts:
+        marks[c] = True
+    return np.flatnonzero(marks[:-1])

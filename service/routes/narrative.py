@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 
-from memories.query.narrative import Selection, failures, page, page_of
+from memories.query.narrative import Selection, failures, page
 from service import encodings
 from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
@@ -40,8 +40,7 @@ def _listing(what: str):
         got = await reading(store, lambda: listing(request.app, store, memory_id, what, sel, build=False))
         if got is None:
             got = await run_in_threadpool(listing, request.app, store, memory_id, what, sel)
-        found, objects = got
-        return encodings.Json(page_of(found, objects, offset, limit))
+        return encodings.Json(got.page(offset, limit))
 
     handler.__name__ = f"list_{what}"
     return handler
