@@ -23,7 +23,7 @@ from typing import Any, TypeVar
 from fastapi import FastAPI
 
 from memories.poses import PoseService
-from memories.query import sparql
+from memories.query import language, sparql
 from memories.query.narrative import Selection, kept, page_of
 from memories.store.base import MemoryNotFound, Store, reread
 from service.encodings import json_bytes
@@ -155,6 +155,29 @@ def listing(
     with store.snapshot():
         key = (memory_key(store, memory_id), what, sel)
         return cache.get(key, lambda: Listing(*kept(store, memory_id, what, sel)))
+
+
+#: how many memory versions' query contexts an app keeps (header, objects, actions decoded)
+CONTEXTS_KEPT = 8
+
+
+def query_context(
+    app: FastAPI, store: Store, memory_id: str, poses: Callable[[str], PoseService]
+) -> language.MemoryContext:
+    """`MemoryContext.load` of the memory's current version, its decoded header, objects and
+    actions kept per (memory, revision): a query reads one revision, not every action again. A
+    context is only kept under the revision it was read at (`Store.consistent`), so an entry
+    never holds another version than its key; the caller's store and PoseServices are its own."""
+    cache = app_state(app, "query_contexts", lambda: KeyedCache(CONTEXTS_KEPT))
+    key = memory_key(store, memory_id)
+    kept = cache.peek(key)
+    if kept is None:
+        ctx = language.MemoryContext.load(store, memory_id, poses)
+        if ctx.head.get("revision") == key[1]:
+            cache.get(key, lambda: (ctx.head, ctx.objects, ctx.actions))
+        return ctx
+    head, objects, actions = kept
+    return language.MemoryContext(store, memory_id, head, poses, objects, actions)
 
 
 def sparql_pool(app: FastAPI) -> sparql.SparqlPool:

@@ -656,13 +656,24 @@ def pose_services(store: Store) -> Callable[[str], PoseService]:
     return get
 
 
-def run(store: Store, query: Mapping[str, Any], poses: Callable[[str], PoseService] | None = None) -> dict[str, Any]:
-    """Answer a (validated) query over the store; `poses(memory_id)` supplies PoseServices."""
-    poses = poses or pose_services(store)
+#: what `run` takes to read one memory's context: (store, memory id, PoseService supplier) ->
+#: context; `MemoryContext.load` reads it from the store, a server may keep it per version
+ContextLoader = Callable[[Store, str, Callable[[str], PoseService]], MemoryContext]
+
+
+def run(
+    store: Store,
+    query: Mapping[str, Any],
+    poses: Callable[[str], PoseService] | None = None,
+    contexts: ContextLoader = MemoryContext.load,
+) -> dict[str, Any]:
+    """Answer a (validated) query over the store; `poses(memory_id)` supplies PoseServices and
+    `contexts` each memory's header, objects and actions."""
+    supply = poses or pose_services(store)
     named = query.get("memory") is not None
     per_memory = read_each(  # a memory replaced while its poses were read is read again whole
         memory_ids(store, query.get("memory")),
-        lambda memory_id: reread(lambda: memory_rows(MemoryContext.load(store, memory_id, poses), query)),
+        lambda memory_id: reread(lambda: memory_rows(contexts(store, memory_id, supply), query)),
         named=named,
     )
     rows: list[Row] = [row for found in per_memory.values() for row in found]

@@ -7,6 +7,7 @@ problem+json whose `errors` point into the body (`/find/actions/during`);
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
@@ -17,9 +18,10 @@ from pydantic import (
     ValidationError,
 )
 
+from memories.poses import PoseService
 from memories.query import examples as query_examples
 from memories.query import language, sparql
-from memories.store.base import VersionGone
+from memories.store.base import Store, VersionGone
 from memories.validation import loads
 from service import encodings
 from service.auth import reads
@@ -29,7 +31,7 @@ from service.interrupt import Interrupted, run_with_timeout
 from service.openapi import documented
 from service.problems import Problem
 from service.query_schema import QueryBody, StrictModel, as_query, parse_query
-from service.state import memory_key, pose_service, sparql_pool
+from service.state import memory_key, pose_service, query_context, sparql_pool
 
 SPARQL_RESULTS = "application/sparql-results+json"
 SPARQL_QUERY = "application/sparql-query"
@@ -87,12 +89,18 @@ async def post_query(request: Request, body: QueryBody) -> encodings.Json:
     query = bounded(as_query(body), settings)
     app, store = request.app, store_for(request)
 
+    def poses(memory_id: str) -> PoseService:
+        return pose_service(app, store, memory_id)
+
+    def contexts(store: Store, memory_id: str, poses: Callable[[str], PoseService]) -> language.MemoryContext:
+        return query_context(app, store, memory_id, poses)
+
     def answer() -> dict[str, Any]:
         try:
             try:
-                return language.run(store, query, lambda memory_id: pose_service(app, store, memory_id))
+                return language.run(store, query, poses, contexts)
             except VersionGone:  # a write replaced a memory mid-query: once more, on its new version
-                return language.run(store, query, lambda memory_id: pose_service(app, store, memory_id))
+                return language.run(store, query, poses, contexts)
         except language.QueryError as exc:
             raise Problem.at(422, "Invalid query", exc.pointer, exc.detail, summary=str(exc), **exc.extra) from None
 
