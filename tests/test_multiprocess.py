@@ -123,14 +123,24 @@ def version_of(r: httpx.Response) -> int:
     return k
 
 
+def queried_torso_x(server: Server) -> list[float]:
+    """x of the torso at each event, by the query language (its memory contexts are kept too)."""
+    query = {"memory": MEMORY, "find": {"events": {}}, "at": "start", "pose": {"frame": "torso", "relative_to": "map"}}
+    r = server.client.post("/query", json=query)
+    assert r.status_code == 200, r.text
+    return [row["pose"]["position"][0] for row in r.json()["rows"]]
+
+
 def test_a_write_through_one_process_is_read_through_the_other(two):
     a, b = two
     a.put(1)
     assert version_of(b.torso_x()) == 1  # b builds and caches its pose service for version 1
     assert b.client.get(f"/memories/{MEMORY}/events").json()["total"] == 2
+    assert queried_torso_x(b) == [101.0, 101.0]
     a.put(2)
     assert version_of(b.torso_x()) == 2  # b's cached service is of an old revision: not used
     assert b.client.get(f"/memories/{MEMORY}/events").json()["total"] == 3
+    assert queried_torso_x(b) == [202.0, 202.0, 202.0]
     assert b.client.get(f"/memories/{MEMORY}").json()["name"] == "version 2"
     body = {"frame": "torso", "relative_to": "map", "times": [1.0, 5.0]}
     assert b.client.post(f"/memories/{MEMORY}/poses", json=body).json()["position"][1][0] == 202.0
