@@ -132,10 +132,13 @@ const RM = (() => {
     return `${fmtNum(t)} s`;
   }
 
+  const numberFormats = new Map();  // digits -> Intl.NumberFormat: building one per call is slow (a big tree formats thousands)
+
   function fmtNum(x, digits = 3) {
     if (x === null || x === undefined) return "–";
-    if (Number.isInteger(x)) return x.toLocaleString("en");
-    return Number(x).toLocaleString("en", { maximumFractionDigits: digits });
+    const key = Number.isInteger(x) ? -1 : digits;
+    if (!numberFormats.has(key)) numberFormats.set(key, new Intl.NumberFormat("en", key < 0 ? {} : { maximumFractionDigits: digits }));
+    return numberFormats.get(key).format(Number(x));
   }
 
   function fmtSeconds(s) {
@@ -219,6 +222,8 @@ const RM = (() => {
   const PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"];
   const PLOTLY_CONFIG = { responsive: true, displaylogo: false };
 
+  /** Plotly's URL, named by its content hash (base.html), so that it is cached for good. */
+  const PLOTLY_URL = (document.currentScript && document.currentScript.dataset.plotly) || "/ui/static/vendor/plotly.min.js";
   let plotlyLoading = null;
   /** Plotly, loading its bundle on first use: parsing it takes the browser's main thread for a
    *  while, so a page draws what needs no chart first and asks for Plotly after. */
@@ -227,8 +232,8 @@ const RM = (() => {
     if (!plotlyLoading) {
       plotlyLoading = new Promise((resolve, reject) => {
         const script = document.createElement("script");
-        script.src = "/ui/static/vendor/plotly.min.js";
-        script.addEventListener("load", () => resolve(window.Plotly));
+        script.src = PLOTLY_URL;
+        script.addEventListener("load", () => { performance.mark("rm:plotly-evaluated"); resolve(window.Plotly); });
         script.addEventListener("error", () => reject(new Error("could not load Plotly")));
         document.head.append(script);
       });
@@ -236,8 +241,20 @@ const RM = (() => {
     return plotlyLoading;
   }
 
+  /** Resolves once the page marks itself usable (`main[data-usable]`, or at once on a page
+   *  without that mark): sections below the fold wait for it, so that their requests do not
+   *  compete with what the user sees first. */
+  function whenUsable() {
+    const main = document.getElementById("main");
+    return new Promise((resolve) => {
+      if (!main || !("memoryId" in main.dataset) || main.dataset.usable) { resolve(); return; }
+      const watch = new MutationObserver(() => { if (main.dataset.usable) { watch.disconnect(); resolve(); } });
+      watch.observe(main, { attributes: true, attributeFilter: ["data-usable"] });
+    });
+  }
+
   return {
-    fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
+    whenUsable, fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
     parseTime, fmtTime, fmtNum, fmtSeconds, selectionForm, scopeText, memoryNames, memoryLabel, memoryOptions,
     PALETTE, PLOTLY_CONFIG, plotly,
   };
