@@ -34,6 +34,10 @@ from parsers.spatial.vocab import BLOCKS
 #: bits per cell when a column of cells becomes one integer symbol (codes are < 32)
 SYMBOL_BITS = 5
 assert max(len(symbols) for symbols in BLOCKS.values()) <= 1 << SYMBOL_BITS
+#: entries of each per-block cache: a matrix of 1,000 chains asks for 1.5 million block pairs,
+#: and a cache much smaller than the block pairs that recur evicts them before they come back
+#: (at most some 100 MB for the two together when full)
+BLOCK_CACHE = 1 << 18
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,7 +197,7 @@ def row_similarities(a: Encoded, b: Encoded) -> np.ndarray:
     return arr
 
 
-@lru_cache(maxsize=1 << 16)
+@lru_cache(maxsize=BLOCK_CACHE)
 def _block_psi(a_rows: tuple[bytes, ...], b_rows: tuple[bytes, ...]) -> np.ndarray:
     """Row similarities of one block of two chains (compressed rows): chains of one action
     often share a whole block (the touching block of two demonstrations is the same SEC)."""
@@ -257,7 +261,7 @@ def per_block_temporal(a: Encoded, b: Encoded, ra: np.ndarray, rb: np.ndarray) -
     return sum(_block_temporal(block(a, k), block(b, k), rows_a, rows_b) for k in range(n_b)) / n_b
 
 
-@lru_cache(maxsize=1 << 16)
+@lru_cache(maxsize=BLOCK_CACHE)
 def _block_temporal(a: Encoded, b: Encoded, ra: tuple[int, ...], rb: tuple[int, ...]) -> float:
     """`temporal` of one block's chains under a row correspondence, cached like `_block_psi`."""
     return temporal(a, b, np.array(ra, int), np.array(rb, int), False)
