@@ -211,7 +211,8 @@ def variants(base: list[dict], n: int, rng: np.random.Generator) -> list[dict]:
 def at_scale(quick: bool) -> dict[str, float]:
     """The similarity matrix of 1,000 chains (100 with --quick) and classifying one chain
     against 10,000 stored exemplars, each against `reference_lcs` on a
-    random sample of the same pairs (the answers must agree)."""
+    random sample of the same pairs (the answers must agree). The similarity's caches are
+    cleared before the matrix and before every timed query, so no figure reuses an answer."""
     from parsers.spatial import similarity as sim
 
     rng = np.random.default_rng(11)
