@@ -251,7 +251,7 @@ def at_scale(quick: bool) -> dict[str, float]:
     query = variants(base, 1, np.random.default_rng(5))
     model.predict(query)  # the exemplars encoded once, as a served model keeps them
     times = []
-    for _ in range(1 if quick else 3):
+    for _ in range(3):  # best of three, as for extraction: one query is a short, noisy figure
         sim.clear_caches()  # a new query: nothing it was compared with before is remembered
         t0 = time.perf_counter()
         model.predict(query)
