@@ -211,7 +211,8 @@ def variants(base: list[dict], n: int, rng: np.random.Generator) -> list[dict]:
 def at_scale(quick: bool) -> dict[str, float]:
     """The similarity matrix of 1,000 chains (100 with --quick) and classifying one chain
     against 10,000 stored exemplars, each against `reference_lcs` on a
-    random sample of the same pairs (the answers must agree)."""
+    random sample of the same pairs (the answers must agree). The similarity's caches are
+    cleared before the matrix and before every timed query, so no figure reuses an answer."""
     from parsers.spatial import similarity as sim
 
     rng = np.random.default_rng(11)
@@ -250,7 +251,7 @@ def at_scale(quick: bool) -> dict[str, float]:
     query = variants(base, 1, np.random.default_rng(5))
     model.predict(query)  # the exemplars encoded once, as a served model keeps them
     times = []
-    for _ in range(1 if quick else 3):
+    for _ in range(3):  # best of three, as for extraction: one query is a short, noisy figure
         sim.clear_caches()  # a new query: nothing it was compared with before is remembered
         t0 = time.perf_counter()
         model.predict(query)

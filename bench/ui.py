@@ -15,16 +15,21 @@ synthetic CRAM-like log of as many actions without the shared data), imported ov
 (`memory_page_ready_s`: its tree and its WebGL timeline drawn, target <= 1.5 s;
 `memory_page_tree_s`: the action tree alone, which needs no chart library;
 `memory_page_complete_s`, not with --quick: the trajectory and relations too;
-`memory_page_warm_s`: tree and timeline for a returning visitor, whose browser keeps the
-content-hashed static files and their compiled code). The baseline, in the same process
+`memory_page_warm_s`: tree and timeline for a returning visitor, whose browser profile keeps
+the content-hashed static files and V8's compiled code of them). The baseline, in the same process
 and browser, is the same page over 10 memories (1,000 actions), or a 100-action log.
 
 Every load but the warm one is cold: a fresh browser context, empty caches, Plotly's bundle
 fetched, parsed and run. Times run from navigation to the page's mark attribute; navigation
-returns on commit, so they are not padded up to the load event. One more cold load of the big
-memory page prints its phases from the page's own performance marks (`rm:*`: data fetched, tree
-drawn, Plotly evaluated, timeline drawn). Median of several loads (one with --quick). The last
-line is `key=value` figures.
+returns on commit, so they are not padded up to the load event. The memory page marks `tree`
+and `usable` once the frame that shows them is painted (the task after that frame's animation
+frame: in headless Chromium without a GPU that includes SwiftShader compiling the WebGL
+shaders and rasterising the canvas, a few hundred ms), and sets a performance mark at that
+moment: its time on the page's clock is taken, not the moment Playwright's polling (every
+few hundred ms while the page is busy) sees the attribute. One more cold load of the big memory
+page prints its phases from the page's `rm:*` marks (data fetched, tree painted, Plotly
+evaluated, timeline drawn, usable) and when Playwright saw it. Median of several loads (one
+with --quick). The last line is `key=value` figures.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from memories.store.sqlite import SQLiteStore  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from service.app import create_app  # noqa: E402
 from service.config import Settings  # noqa: E402
-from tests.browser import launch, serving  # noqa: E402
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, launch, serving  # noqa: E402
 
 ACTION_TYPES = ("Navigating", "Grasping", "Lifting", "Placing", "Perceiving", "Opening", "Closing", "Pouring")
 FAILURE_TYPES = (
@@ -62,6 +67,7 @@ FAILURE_TYPES = (
 )
 GOALS = ("PICKED", "PUT", "IN-HAND", "SEEN", "OPENED")
 MEMORIES, ACTIONS_PER_MEMORY, BASELINE_MEMORIES = 100, 100, 10
+VIEWPORT = {"width": 1280, "height": 800}
 
 
 def synthetic(memory_id: str, n_actions: int, rng: random.Random) -> dict[str, Any]:
@@ -181,26 +187,38 @@ def fill(store: SQLiteStore) -> list[str]:
     return ids
 
 
+#: the page's own clock: when its `rm:<mark>` performance mark was set (ms since the epoch), or null
+MARKED_AT = """(name) => {
+  const m = performance.getEntriesByName(name)[0];
+  return m ? performance.timeOrigin + m.startTime : null;
+}"""
+
+
 def load_page(context: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
     """Seconds from navigation to `main[data-<mark>]` in a new page of `context`, and the page's
-    own `rm:*` performance marks (seconds from its navigation start). Navigation returns on
-    commit, so the time is to the mark, not to the load event."""
+    own `rm:*` performance marks (seconds from its navigation start; `seen` is when Playwright
+    saw the mark attribute). Navigation returns on commit, so the time is to the mark, not to
+    the load event. Where the page also sets a performance mark `rm:<mark>` (the memory page,
+    after the frame that shows what it marks is painted), that moment on the page's clock is
+    the time; otherwise the moment Playwright's polling sees the attribute (later, by up to
+    its polling interval)."""
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    t0 = time.perf_counter()
+    t0, wall = time.perf_counter(), time.time()
     page.goto(url, wait_until="commit")
     page.wait_for_selector(f"main[data-{mark}]", state="attached", timeout=60_000)
-    elapsed = time.perf_counter() - t0
+    seen = time.perf_counter() - t0
     n = page.locator(check).count()
     marks = page.evaluate(
         "Object.fromEntries(performance.getEntriesByType('mark').filter((m) => m.name.startsWith('rm:'))"
         ".map((m) => [m.name.slice(3), m.startTime / 1000]))"
     )
+    marked_at = page.evaluate(MARKED_AT, f"rm:{mark}")
     page.close()
     if errors or n == 0:
         raise RuntimeError(f"{url}: {errors or 'nothing rendered'}")
-    return elapsed, marks
+    return (seen if marked_at is None else marked_at / 1000 - wall), {**marks, "seen": seen}
 
 
 def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> float:
@@ -210,7 +228,7 @@ def time_to_ready(browser: Any, url: str, check: str, mark: str = "ready") -> fl
 
 
 def cold_load(browser: Any, url: str, check: str, mark: str) -> tuple[float, dict[str, float]]:
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context = browser.new_context(viewport=VIEWPORT)
     try:
         return load_page(context, url, check, mark)
     finally:
@@ -221,16 +239,21 @@ def median_time(browser: Any, url: str, check: str, repeats: int, mark: str = "r
     return statistics.median(time_to_ready(browser, url, check, mark) for _ in range(repeats))
 
 
-def warm_time(browser: Any, url: str, check: str, repeats: int, mark: str) -> float:
-    """Median seconds to the mark for a returning visitor: one context that loaded the page
-    twice before, so its HTTP cache holds the static files and V8 their compiled code."""
-    context = browser.new_context(viewport={"width": 1280, "height": 800})
-    try:
-        for _ in range(2):
-            load_page(context, url, check, mark)
-        return statistics.median(load_page(context, url, check, mark)[0] for _ in range(repeats))
-    finally:
-        context.close()
+def warm_time(playwright: Any, url: str, check: str, repeats: int, mark: str) -> float:
+    """Median seconds to the mark for a returning visitor: a browser with a profile on disk (as
+    a user's is; a fresh context keeps no compiled code) that loaded the page three times, so
+    its HTTP cache holds the static files and its code cache what V8 compiled of them (Chromium
+    keeps a script's code from its second run on)."""
+    with tempfile.TemporaryDirectory() as profile:
+        context = playwright.chromium.launch_persistent_context(
+            profile, executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True, viewport=VIEWPORT
+        )
+        try:
+            for _ in range(3):
+                load_page(context, url, check, mark)
+            return statistics.median(load_page(context, url, check, mark)[0] for _ in range(repeats))
+        finally:
+            context.close()
 
 
 def main() -> None:
@@ -275,9 +298,7 @@ def main() -> None:
                     "memory_page_tree_s": median_time(
                         browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "tree"
                     ),
-                    "memory_page_warm_s": warm_time(
-                        browser, f"{base}/ui/memories/{big}", "#tree li", repeats, "usable"
-                    ),
+                    "memory_page_warm_s": warm_time(p, f"{base}/ui/memories/{big}", "#tree li", repeats, "usable"),
                 }
                 _, phases = cold_load(browser, f"{base}/ui/memories/{big}", "#tree li", "usable")
                 if not args.quick:
