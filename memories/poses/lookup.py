@@ -70,6 +70,12 @@ class Trajectory:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def answers(self, times: list[float] | None = None) -> list[PoseAnswer]:
+        """Each time as the single lookup answers it (`times`: the times as asked, else `t`)."""
+        ts = self.t.tolist() if times is None else times
+        rows = zip(ts, self.position.tolist(), self.orientation.tolist(), self.stale_for.tolist(), strict=True)
+        return [PoseAnswer(self.frame, self.relative_to, t, p, q, s, self.interpolation) for t, p, q, s in rows]
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "frame": self.frame,

@@ -413,19 +413,7 @@ def _batch_of_frame(ctx: MemoryContext, frame: str, times: list[float], spec: Ma
         path = service.poses(name, times, relative_to, spec.get("interpolation", "linear"))
     except PoseError:
         return None
-    positions, orientations, stale = path.position.tolist(), path.orientation.tolist(), path.stale_for.tolist()
-    return [
-        {
-            "frame": name,
-            "relative_to": path.relative_to,
-            "time": t,
-            "position": p,
-            "orientation": q,
-            "stale_for": s,
-            "interpolation": path.interpolation,
-        }
-        for t, p, q, s in zip(times, positions, orientations, stale, strict=True)
-    ]
+    return [answer.as_dict() for answer in path.answers(times)]
 
 
 def lookup_poses(ctx: MemoryContext, asks: list[tuple[str, float | None]], spec: Mapping[str, Any]) -> list[Looked]:
