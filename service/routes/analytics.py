@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-import orjson
 from fastapi import APIRouter, Query, Request
 from starlette.responses import Response
 
@@ -141,7 +140,7 @@ def timeline(memory_id: str, store: StoreDep, request: Request) -> Response:
 
     cache = app_state(request.app, "timelines", lambda: KeyedCache(TIMELINES_KEPT))
     with store.snapshot():
-        body = cache.get(memory_key(store, memory_id), lambda: orjson.dumps(store.consistent(memory_id, read)))
+        body = cache.get(memory_key(store, memory_id), lambda: encodings.json_bytes(store.consistent(memory_id, read)))
     return compression.gzipped(request, body, encodings.JSON)
 
 
