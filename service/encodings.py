@@ -52,7 +52,7 @@ JSON_OBJECT = {200: {"content": {JSON: {"schema": {"type": "object"}}}}}
 def to_json(columns: Columns, scalars: Scalars) -> bytes:
     """`{scalars..., column: [...]}`: 2-D columns become lists of rows (`position[n][3]`)."""
     plain = {k: (v.tolist() if v.dtype == object else v) for k, v in columns.items()}
-    return orjson.dumps({**scalars, **plain}, option=orjson.OPT_SERIALIZE_NUMPY)
+    return json_bytes({**scalars, **plain})
 
 
 def npy_member(arr: np.ndarray) -> tuple[bytes, memoryview | bytes]:
