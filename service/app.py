@@ -18,14 +18,16 @@ from service.config import Settings
 from service.limits import BodyLimit
 from service.request_id import RequestId
 from service.routes import ui
+from service.routing import add_routes, ours_first
 from service.state import close_sparql
 from service.strict_params import reject_unknown_params
 from service.tables import Tables
 from service.timeouts import BodyTimeout
 
 #: routers by module; each exports `router`. Add a resource by adding its module here.
-#: A request is matched against the routes in this order, one by one: the hot read paths
-#: (poses, listings, queries) come first; no two routers' paths overlap, so order is only speed.
+#: A request is matched against the routes in this order, one by one (`service.routing`): the hot
+#: read paths (poses, listings, queries) come first; no two routers' paths overlap, so order is
+#: only speed.
 ROUTERS = (
     "service.routes.poses",
     "service.routes.narrative",
@@ -85,10 +87,12 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
         store_obj = store
     app.state.store = store_obj
     problems.install(app)
+    ours = []
     for name in ROUTERS:
         router = importlib.import_module(name).router
         openapi.document_bodies(router.routes)
-        app.include_router(router)
+        ours += add_routes(app, router)
+    ours_first(app, ours)  # see service.routing
     app.add_middleware(Tables)
     app.mount("/ui/static", ui.static_files, name="static")
     public_docs(app)

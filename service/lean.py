@@ -139,10 +139,12 @@ def lean_handler(dependant: Dependant) -> Handler | None:
 class LeanRoute(APIRoute):
     """An `APIRoute` answered by `lean_handler` when its shape allows (see the module docstring).
 
-    FastAPI builds a route's handler once per inclusion, with the inclusion's dependencies (the
-    app-wide guards among them) in the dependant it then solves per request. The lean handler
-    runs exactly those, so it is only built from that effective dependant: reached any other
-    way (no inclusion found), the route keeps FastAPI's standard handler.
+    FastAPI builds a route's handler when the route is declared, from the route's dependant, and
+    again once per inclusion of its router, from the inclusion's effective dependant (the app-wide
+    guards among its dependencies). The lean handler runs exactly the dependencies of the
+    dependant it is built from, so each is lean or standard on its own: a route declared on the
+    app's router (`service.routing`) is served with its own dependant, an included one with the
+    inclusion's.
     """
 
     def get_route_handler(self) -> Handler:
@@ -150,11 +152,23 @@ class LeanRoute(APIRoute):
         # FastAPI keeps the inclusion being built in a context variable of its routing module
         context = getattr(routing, "_effective_route_context_var", None)
         effective = context.get() if context is not None else None
-        if effective is None or getattr(effective, "original_route", None) is not self:
+        if effective is None:
+            dependant = getattr(self, "dependant", None)
+        elif getattr(effective, "original_route", None) is self:
+            dependant = getattr(effective, "dependant", None)
+        else:
             return standard
-        dependant = getattr(effective, "dependant", None)
         handler = lean_handler(dependant) if isinstance(dependant, Dependant) else None
         if handler is None:
             return standard
-        self.lean_inclusions = getattr(self, "lean_inclusions", 0) + 1  # what tests check
+        self.lean_dependants = [*getattr(self, "lean_dependants", ()), dependant]
         return handler
+
+
+def served_lean(route: Any) -> bool:
+    """Whether a route as an app serves it (a `RouteContext` of `fastapi.routing.iter_route_contexts`,
+    or a route itself) has the lean handler: its effective dependant is one a lean handler was
+    built from."""
+    original = getattr(route, "original_route", route)
+    dependant = getattr(route, "dependant", None)
+    return any(d is dependant for d in getattr(original, "lean_dependants", ()))

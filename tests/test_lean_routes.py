@@ -18,7 +18,9 @@ from memories.store.sqlite import SQLiteStore
 from memories.validation import parse_memory
 from service.app import create_app
 from service.config import Settings
-from service.lean import LeanRoute
+from service.auth import api_routes
+from service.lean import LeanRoute, served_lean
+from service.routing import add_routes
 from service.routes import narrative, poses
 from tests.factories import memory_doc
 
@@ -42,16 +44,22 @@ def pointers(r: Any) -> list[str]:
     return [e["pointer"] for e in r.json()["errors"]]
 
 
+def served(app: FastAPI, path: str) -> Any:
+    """The route the app serves `path` with (as `service.auth.api_routes` lists it)."""
+    found = [rc for rc in api_routes(app) if rc.path_format == path]
+    assert len(found) == 1
+    return found[0]
+
+
 def test_the_pose_and_listing_routes_are_lean(store: SQLiteStore) -> None:
-    pose, events = (
-        route(poses.router, "/memories/{memory_id}/pose"),
-        route(narrative.router, "/memories/{memory_id}/events"),
-    )
-    before = (getattr(pose, "lean_inclusions", 0), getattr(events, "lean_inclusions", 0))
-    with TestClient(create_app(Settings(), store)) as c:
+    route(poses.router, "/memories/{memory_id}/pose")
+    route(narrative.router, "/memories/{memory_id}/events")
+    app = create_app(Settings(), store)
+    assert served_lean(served(app, "/memories/{memory_id}/pose"))
+    assert served_lean(served(app, "/memories/{memory_id}/events"))
+    with TestClient(app) as c:
         assert c.get("/memories/mem-1/pose", params={"frame": "base_link", "at": 6.0}).status_code == 200
         assert c.get("/memories/mem-1/events", params={"limit": 2}).json()["limit"] == 2
-    assert pose.lean_inclusions > before[0] and events.lean_inclusions > before[1]
 
 
 @pytest.mark.parametrize(
@@ -101,12 +109,17 @@ async def guard_with_a_parameter(request: Request, token: str | None = None) -> 
     request.state.guarded = True
 
 
-def app_of(endpoint: Any, *deps: Any) -> tuple[FastAPI, LeanRoute]:
+def app_of(endpoint: Any, *deps: Any, flat: bool = False) -> FastAPI:
+    """An app serving one lean-declared route behind `deps`: its router included as FastAPI
+    includes routers, or (`flat`) its routes declared on the app's router (`service.routing`)."""
     router = APIRouter(route_class=LeanRoute)
     router.add_api_route("/items/{item}", endpoint, methods=["GET"])
     app = FastAPI(dependencies=[Depends(d) for d in deps])
-    app.include_router(router)
-    return app, router.routes[0]  # type: ignore[return-value]
+    if flat:
+        assert add_routes(app, router)
+    else:
+        app.include_router(router)
+    return app
 
 
 async def lean_endpoint(item: str, request: Request, n: Annotated[int, Query(ge=1)] = 1) -> Response:
@@ -126,6 +139,7 @@ def sync_endpoint(item: str, request: Request) -> Response:
     return Response(item.encode())
 
 
+@pytest.mark.parametrize("flat", [False, True], ids=["included", "flat"])
 @pytest.mark.parametrize(
     ("endpoint", "dep", "lean", "query", "body"),
     [
@@ -136,12 +150,14 @@ def sync_endpoint(item: str, request: Request) -> Response:
         (sync_endpoint, guard, False, "", b"a"),  # runs on the thread pool
     ],
 )
-def test_only_lean_shapes_get_the_lean_handler(endpoint: Any, dep: Any, lean: bool, query: str, body: bytes) -> None:
-    app, lean_route = app_of(endpoint, dep)
+def test_only_lean_shapes_get_the_lean_handler(
+    endpoint: Any, dep: Any, lean: bool, query: str, body: bytes, flat: bool
+) -> None:
+    app = app_of(endpoint, dep, flat=flat)
     with TestClient(app) as c:
         r = c.get(f"/items/a?{query}")
         assert r.status_code == 200 and r.content == body
         if endpoint is lean_endpoint:
             invalid = c.get("/items/a?n=0")
             assert invalid.status_code == 422 and invalid.json()["detail"][0]["loc"] == ["query", "n"]
-    assert (getattr(lean_route, "lean_inclusions", 0) > 0) is lean
+    assert served_lean(served(app, "/items/{item}")) is lean
