@@ -146,19 +146,20 @@ def _own_origin(request: Request) -> str:
 
 
 def check_origin(request: Request) -> None:
+    if request.method in SAFE_METHODS:  # before the headers: most requests are reads
+        return
     origin = request.headers.get("origin")
-    if origin is None or request.method in SAFE_METHODS:
+    if origin is None:
         return
     allowed = {o.lower().rstrip("/") for o in request.app.state.settings.cors_origins}
     if origin.lower().rstrip("/") not in allowed | {_own_origin(request)}:
         raise forbidden(f"requests from pages of {origin} are not accepted (ROBOMEMORY_CORS_ORIGINS)", "/header/origin")
 
 
-def check_media(request: Request, route: APIRoute) -> None:
-    """A body must come with a content type the route declares."""
+def check_media(request: Request, media: tuple[str, ...] | None) -> None:
+    """A body must come with a content type the route declares (`media`: `declared_media`)."""
     if request.method in SAFE_METHODS:
         return
-    media = declared_media(route)
     has_body = request.headers.get("content-length", "0") != "0" or "transfer-encoding" in request.headers
     if media is None or not has_body:
         return
@@ -168,35 +169,37 @@ def check_media(request: Request, route: APIRoute) -> None:
         raise Problem.at(415, "Unsupported media type", "/header/content-type", detail, summary=detail)
 
 
-def _client_is_remote(request: Request) -> bool:
-    """A client at a non-loopback IP address (test clients and sockets have no IP: not remote)."""
-    return _remote_host(request.client.host) if request.client else False
-
-
-@lru_cache(maxsize=4096)
 def _remote_host(host: str) -> bool:
-    """Parsing an address costs more than the rest of the guard: once per client address."""
+    """A non-loopback IP address (test clients and sockets have no IP: not remote)."""
     try:
         return not ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
 
 
+@lru_cache(maxsize=4096)
+def open_caller(client: str | None) -> Caller:
+    """The caller at a client address (None: a test client or socket without one) while
+    authentication is off; a 403 problem for a remote one. One per address, not per request."""
+    if client is not None and _remote_host(client):
+        raise forbidden(
+            "authentication is off (the store holds no token), so only local clients are "
+            "served; create a token with `robomemory token create`"
+        )
+    return Caller(None, f"client:{client or 'local'}")
+
+
 def identify(request: Request, needed: str) -> Caller:
     """The caller, or a 401/403 problem (see the module docstring)."""
     table = token_table(request)
     tokens = table.current()
-    client = request.client.host if request.client else "local"
+    address = request.scope.get("client")
+    client = address[0] if address else None
     if not tokens:
-        if _client_is_remote(request):
-            raise forbidden(
-                "authentication is off (the store holds no token), so only local clients are "
-                "served; create a token with `robomemory token create`"
-            )
-        return Caller(None, f"client:{client}")
+        return open_caller(client)
     bearer = _bearer(request)
     if needed == PUBLIC and not bearer:
-        return Caller(None, f"client:{client}")
+        return Caller(None, f"client:{client or 'local'}")
     if bearer is None:
         raise unauthorized("this server needs a bearer token: send `Authorization: Bearer <token>`")
     token = table.lookup(bearer, tokens)
@@ -216,14 +219,23 @@ def check_rate(request: Request, caller: Caller) -> None:
         raise Problem.at(429, "Too many requests", "", detail, summary=detail, headers={"Retry-After": rl.header(wait)})
 
 
+def route_guard(route: Any) -> tuple[str, tuple[str, ...] | None]:
+    """(the role a route needs, the body media types it declares), worked out once per route and
+    kept on it; anything but an API route (a mount, no route at all) is public and takes no body."""
+    if not isinstance(route, APIRoute):
+        return PUBLIC, None
+    kept = route.__dict__.get("_guard")
+    if kept is None:
+        kept = route._guard = (role_of(route), declared_media(route))
+    return kept
+
+
 async def authorize(request: Request) -> Caller:
     """The app-wide guard (see the module docstring); the caller is also `request.state.caller`."""
-    route = request.scope.get("route")
-    needed = role_of(route) if isinstance(route, APIRoute) else PUBLIC
+    needed, media = route_guard(request.scope.get("route"))
     check_origin(request)
     caller = identify(request, needed)
-    if isinstance(route, APIRoute):
-        check_media(request, route)
+    check_media(request, media)
     check_rate(request, caller)
     request.state.caller = caller
     return caller

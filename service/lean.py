@@ -39,6 +39,10 @@ Handler = Callable[[Request], Coroutine[Any, Any, Response]]
 Guard = Callable[[Request], Awaitable[Any]]
 
 
+#: defaults shared as they are (FastAPI deep-copies a default per request; these cannot change)
+_IMMUTABLE = (type(None), bool, int, float, str, bytes)
+
+
 @dataclass(frozen=True)
 class Param:
     """One path or query parameter, read and validated the way FastAPI reads it."""
@@ -48,6 +52,10 @@ class Param:
     where: str  # "path" or "query"
     field: Any  # FastAPI's ModelField: `validate(value, {}, loc=...)`
 
+    @classmethod
+    def of(cls, field: Any, where: str) -> Param:
+        return cls(field.name, field.alias, where, field)
+
     def read(self, received: Mapping[str, Any], values: dict[str, Any], errors: list[Any]) -> None:
         raw = received.get(self.alias)
         loc = (self.where, self.alias)
@@ -56,10 +64,13 @@ class Param:
             if info.is_required():
                 errors.append({"type": "missing", "loc": loc, "msg": "Field required", "input": None})
                 return
+            default = self.field.default
+            if not isinstance(default, _IMMUTABLE):
+                default = deepcopy(default)
             if not info.validate_default:
-                values[self.name] = deepcopy(self.field.default)
+                values[self.name] = default
                 return
-            raw = deepcopy(self.field.default)
+            raw = default
         value, problems = self.field.validate(raw, {}, loc=loc)
         if problems:
             errors.extend(problems)
@@ -110,8 +121,8 @@ def lean_handler(dependant: Dependant) -> Handler | None:
     )
     if not lean or endpoint is None:
         return None
-    path = [Param(f.name, f.alias, "path", f) for f in dependant.path_params]
-    query = [Param(f.name, f.alias, "query", f) for f in dependant.query_params]
+    path = [Param.of(f, "path") for f in dependant.path_params]
+    query = [Param.of(f, "query") for f in dependant.query_params]
     request_name = dependant.request_param_name
     checks = [g for g in guards if g is not None]
 
