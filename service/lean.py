@@ -51,27 +51,32 @@ class Param:
     alias: str  # the name in the URL
     where: str  # "path" or "query"
     field: Any  # FastAPI's ModelField: `validate(value, {}, loc=...)`
+    required: bool
+    #: the default when it is one constant, shared as it is (FastAPI deep-copies the default per
+    #: request, which only a mutable default or a factory needs)
+    constant: bool
+    default: Any
 
     @classmethod
     def of(cls, field: Any, where: str) -> Param:
-        return cls(field.name, field.alias, where, field)
+        info = field.field_info
+        required = info.is_required()
+        constant = not required and info.default_factory is None and isinstance(info.default, _IMMUTABLE)
+        return cls(field.name, field.alias, where, field, required, constant, info.default if constant else None)
 
     def read(self, received: Mapping[str, Any], values: dict[str, Any], errors: list[Any]) -> None:
         raw = received.get(self.alias)
-        loc = (self.where, self.alias)
         if raw is None:
-            info = self.field.field_info
-            if info.is_required():
+            if self.required:
+                loc = (self.where, self.alias)
                 errors.append({"type": "missing", "loc": loc, "msg": "Field required", "input": None})
                 return
-            default = self.field.default
-            if not isinstance(default, _IMMUTABLE):
-                default = deepcopy(default)
-            if not info.validate_default:
+            default = self.default if self.constant else deepcopy(self.field.default)
+            if not self.field.field_info.validate_default:
                 values[self.name] = default
                 return
             raw = default
-        value, problems = self.field.validate(raw, {}, loc=loc)
+        value, problems = self.field.validate(raw, {}, loc=(self.where, self.alias))
         if problems:
             errors.extend(problems)
         else:
@@ -134,7 +139,7 @@ def lean_handler(dependant: Dependant) -> Handler | None:
         for p in path:
             p.read(request.path_params, values, errors)
         if query:
-            received = request.query_params
+            received = dict(request.query_params.items())  # the last of repeated ones, as FastAPI reads
             for p in query:
                 p.read(received, values, errors)
         if errors:
