@@ -17,11 +17,11 @@ from memories import tokens
 from memories.store.sqlite import SQLiteStore
 from memories.validation import parse_memory
 from service.app import create_app
-from service.config import Settings
 from service.auth import api_routes
+from service.config import Settings
 from service.lean import LeanRoute, served_lean
-from service.routing import add_routes
 from service.routes import narrative, poses
+from service.routing import add_routes
 from tests.factories import memory_doc
 
 
