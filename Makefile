@@ -6,15 +6,19 @@ PORT   ?= 8000
 HOST   ?= 127.0.0.1
 APT_PACKAGES := chromium libusb-1.0-0 default-jre-headless wrk
 STAMP  := $(VENV)/.installed
+PLOTLY_DIR := service/plotly_bundle
+PLOTLY := $(PLOTLY_DIR)/dist/plotly.min.js
 
 .PHONY: install run test lint bench clean system-deps
 
-install: system-deps $(STAMP)
+install: system-deps $(STAMP) $(PLOTLY)
 
 # Debian packages the project needs: Chromium (browser tests), libusb (open3d imports it),
-# a Java runtime (HermiT/Pellet reasoners), wrk (bench/http.py's load generator). Installed only when missing.
+# a Java runtime (HermiT/Pellet reasoners), wrk (bench/http.py's load generator), and Node.js
+# with npm where there is none (they build the pages' Plotly bundle). Installed only when missing.
 system-deps:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	command -v npm >/dev/null 2>&1 || missing="$$missing nodejs npm"; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
@@ -26,6 +30,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
+
+# Plotly with the trace types the pages draw (see $(PLOTLY_DIR)/build.js), from the pinned npm lock
+$(PLOTLY): $(PLOTLY_DIR)/package.json $(PLOTLY_DIR)/package-lock.json $(PLOTLY_DIR)/traces.json $(PLOTLY_DIR)/build.js
+	cd $(PLOTLY_DIR) && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error && node build.js
 
 run: install
 	ROBOMEMORY_DATA=$${ROBOMEMORY_DATA:-./var} $(BIN)/robomemory serve --samples --host $(HOST) --port $(PORT)
@@ -40,4 +48,4 @@ bench: install
 	for b in bench/*.py; do $(BIN)/python $$b --quick || exit 1; done
 
 clean:
-	rm -rf $(VENV) var .pytest_cache tests/artifacts
+	rm -rf $(VENV) var .pytest_cache tests/artifacts $(PLOTLY_DIR)/node_modules $(PLOTLY_DIR)/dist

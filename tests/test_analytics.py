@@ -15,6 +15,7 @@ from memories import analytics
 from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.config import Settings
+from service.routes.ui import plotly_bundle
 from tests.factories import memory_doc
 
 
@@ -174,11 +175,12 @@ def test_ui_pages_are_html_shells(client: TestClient, path: str):
     assert "/ui/static/common.js" in r.text and "https://" not in r.text  # nothing from the internet
 
 
-def test_ui_memory_page_static_files_and_plotly_from_its_package(client: TestClient):
+def test_ui_memory_page_static_files_and_plotly_bundle(client: TestClient):
     assert client.get("/ui/memories/a").status_code == 200
     assert client.get("/ui/memories/nope").status_code == 404
     js = client.get("/ui/static/vendor/plotly.min.js")
     assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript") and len(js.content) > 1e6
+    assert b"Plotly" in js.content[:400]
     assert client.get("/ui/static/app.css").headers["content-type"].startswith("text/css")
     assert client.get("/ui/static/%2E%2E/routes/ui.py").status_code == 404
     assert client.get("/ui/static/nothere.js").status_code == 404
@@ -186,13 +188,10 @@ def test_ui_memory_page_static_files_and_plotly_from_its_package(client: TestCli
 
 
 def test_ui_static_files_are_named_by_content_hash_cached_for_good_and_gzipped(client: TestClient):
-    import plotly
-
     html = client.get("/ui/memories/a").text
     urls = dict(re.findall(r'"/ui/static/([\w./-]+)\?v=([0-9a-f]{16})"', html))
     assert {"app.css", "common.js", "memory.js", "tree.js", "vendor/plotly.min.js"} <= set(urls)
-    bundle = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
-    assert urls["vendor/plotly.min.js"] == hashlib.sha256(bundle.read_bytes()).hexdigest()[:16]
+    assert urls["vendor/plotly.min.js"] == hashlib.sha256(plotly_bundle().read_bytes()).hexdigest()[:16]
     # the current hash: immutable for a year; no hash or an old one: revalidate
     current = client.get(f"/ui/static/memory.js?v={urls['memory.js']}")
     assert current.headers["cache-control"] == "public, max-age=31536000, immutable"
@@ -201,7 +200,7 @@ def test_ui_static_files_are_named_by_content_hash_cached_for_good_and_gzipped(c
     assert current.headers["content-encoding"] == "gzip" and "ActionTree" in client.get("/ui/static/tree.js").text
     # Plotly's bundle: compressed once, the same bytes once decompressed; 304 for its ETag
     raw = client.get("/ui/static/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
-    assert "content-encoding" not in raw.headers and raw.content == bundle.read_bytes()
+    assert "content-encoding" not in raw.headers and raw.content == plotly_bundle().read_bytes()
     assert raw.headers["cache-control"] == "no-cache"
     packed = client.stream("GET", f"/ui/static/vendor/plotly.min.js?v={urls['vendor/plotly.min.js']}",
                            headers={"Accept-Encoding": "gzip"})  # fmt: skip

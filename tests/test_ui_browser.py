@@ -234,6 +234,19 @@ def test_summary_donuts_show_the_api_figures(live: Live, browser: Any):
         shot(page, "summary-pr2")
 
 
+def test_the_pages_plotly_has_every_trace_type_they_draw_and_no_other(live: Live, browser: Any):
+    """The bundle `make install` builds (service/plotly_bundle): its trace list, registered in Chromium."""
+    memory = require_sample(live, "pr2_pick_and_place")
+    wanted = json.loads((ROOT / "service" / "plotly_bundle" / "traces.json").read_text())
+    with opened(browser, f"{live.base}/ui/summary?memory={memory}") as (page, _):
+        page.wait_for_selector("#pie-time .main-svg")
+        registered = page.evaluate("Object.keys(Plotly.PlotSchema.get().traces)")
+        assert sorted(registered) == sorted(wanted)
+        assert page.evaluate("Plotly.version") == json.loads(
+            (ROOT / "service" / "plotly_bundle" / "package.json").read_text()
+        )["devDependencies"]["plotly.js"]
+
+
 # ----------------------------------------------------------------------------- memory view
 def test_memory_view_trajectory_marks_action_boundaries(live: Live, browser: Any):
     memory = require_sample(live, "pr2_pick_and_place")

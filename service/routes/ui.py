@@ -1,12 +1,15 @@
-"""Dashboards under `/ui/`: Jinja2 page shells, plain-JS behaviour, Plotly from its own package.
+"""Dashboards under `/ui/`: Jinja2 page shells, plain-JS behaviour, a Plotly built for them.
 
 Pages are thin server-rendered shells, public like their static files: the data behind them is
 fetched by their scripts with the token the login form keeps in the tab's session storage
 (`common.js`). Their scripts fetch the REST API (`/memories`,
 `/analytics/*`, the pose, ESEC, agreement and query endpoints). `service/static/` is served by
 Starlette's `StaticFiles`, gzipped by Starlette's `GZipMiddleware`. Nothing is fetched from the
-internet: Plotly's minified bundle is served straight from the installed `plotly` package,
-compressed once per process (it is 4.8 MB; 1.4 MB gzipped).
+internet: Plotly is the bundle `make install` builds from the npm release of plotly.js with only
+the trace types the pages draw (`service/plotly_bundle/`: 2.1 MB, 0.65 MB gzipped, a third of the
+full bundle's evaluation time in a cold browser), compressed once per process. Where it was not
+built (a plain `pip install`), the full bundle inside the `plotly` Python package is served
+instead, with a warning in the log: every page works, only slower to start.
 
 Caching: pages name every static file with its content hash (`asset` in the templates:
 `/ui/static/app.css?v=<hash>`). A request that names the current hash is answered as immutable
@@ -18,6 +21,7 @@ stale scripts.
 from __future__ import annotations
 
 import hashlib
+import logging
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -36,6 +40,8 @@ from service.deps import require_memory
 from service.params import comma_list
 from service.problems import Problem
 
+log = logging.getLogger(__name__)
+
 router = APIRouter(prefix="/ui", tags=["ui"], include_in_schema=False)
 
 HERE = Path(__file__).resolve().parent.parent
@@ -52,14 +58,21 @@ NAV = (
 )
 
 
+#: built by `make install` (service/plotly_bundle/build.js)
+PLOTLY_BUILT = HERE / "plotly_bundle" / "dist" / "plotly.min.js"
+
+
 @cache
 def plotly_bundle() -> Path:
-    """Plotly's minified bundle as shipped inside the Python package (no CDN, no copy)."""
+    """The Plotly bundle to serve: ours where it was built, else the Python package's full one."""
+    if PLOTLY_BUILT.is_file():
+        return PLOTLY_BUILT
     import plotly
 
     path = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
     if not path.is_file():
-        raise Problem(404, "Plotly bundle missing", f"{path} is not installed")
+        raise Problem(404, "Plotly bundle missing", f"neither {PLOTLY_BUILT} nor {path} is installed")
+    log.warning("%s was not built (make install builds it): serving the full bundle %s", PLOTLY_BUILT, path)
     return path
 
 
