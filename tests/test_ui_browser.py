@@ -242,9 +242,12 @@ def test_the_pages_plotly_has_every_trace_type_they_draw_and_no_other(live: Live
         page.wait_for_selector("#pie-time .main-svg")
         registered = page.evaluate("Object.keys(Plotly.PlotSchema.get().traces)")
         assert sorted(registered) == sorted(wanted)
-        assert page.evaluate("Plotly.version") == json.loads(
-            (ROOT / "service" / "plotly_bundle" / "package.json").read_text()
-        )["devDependencies"]["plotly.js"]
+        assert (
+            page.evaluate("Plotly.version")
+            == json.loads((ROOT / "service" / "plotly_bundle" / "package.json").read_text())["devDependencies"][
+                "plotly.js"
+            ]
+        )
 
 
 # ----------------------------------------------------------------------------- memory view
