@@ -34,6 +34,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
 from starlette.requests import Request
 from starlette.responses import Response
+from starlette.types import ASGIApp, Receive, Scope, Send
 
 Handler = Callable[[Request], Coroutine[Any, Any, Response]]
 Guard = Callable[[Request], Awaitable[Any]]
@@ -152,6 +153,19 @@ def lean_handler(dependant: Dependant) -> Handler | None:
     return handler
 
 
+def lean_app(handler: Handler) -> ASGIApp:
+    """The ASGI app of a lean route: the handler's answer, sent. FastAPI's (`request_response`)
+    also opens two exit stacks per request, for dependencies with `yield` and uploaded files (a
+    lean route has neither), and answers exceptions with the app's handlers, which
+    `ExceptionMiddleware` does around the router anyway, with the same handlers."""
+
+    async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        response = await handler(Request(scope, receive, send))
+        await response(scope, receive, send)
+
+    return app
+
+
 class LeanRoute(APIRoute):
     """An `APIRoute` answered by `lean_handler` when its shape allows (see the module docstring).
 
@@ -159,9 +173,15 @@ class LeanRoute(APIRoute):
     again once per inclusion of its router, from the inclusion's effective dependant (the app-wide
     guards among its dependencies). The lean handler runs exactly the dependencies of the
     dependant it is built from, so each is lean or standard on its own: a route declared on the
-    app's router (`service.routing`) is served with its own dependant, an included one with the
-    inclusion's.
+    app's router (`service.routing`) is served with its own dependant (and by `lean_app`, unless
+    it has a body limit of its own), an included one with the inclusion's.
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self._own_lean: Handler | None = None
+        super().__init__(*args, **kwargs)
+        if self._own_lean is not None and self.max_body_size is None:
+            self.app = lean_app(self._own_lean)
 
     def get_route_handler(self) -> Handler:
         standard = super().get_route_handler()
@@ -178,6 +198,8 @@ class LeanRoute(APIRoute):
         if handler is None:
             return standard
         self.lean_dependants = [*getattr(self, "lean_dependants", ()), dependant]
+        if effective is None:
+            self._own_lean = handler
         return handler
 
 
