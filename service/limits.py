@@ -6,7 +6,7 @@ memory); every other body, multipart uploads of `.npz` parts included, may be `m
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -32,10 +32,14 @@ def too_large(limit: int, setting: str = "ROBOMEMORY_MAX_BODY") -> Problem:
     return Problem.at(413, "Request body too large", "", f"more than {limit} bytes", summary=detail)
 
 
-def bodyless(headers: dict[bytes, bytes]) -> bool:
-    """Whether a request has no body: HTTP/1.1 sends one only with a `content-length` (other
-    than 0) or a `transfer-encoding`, so there is nothing to count or time (most GETs)."""
-    return headers.get(b"content-length", b"0") == b"0" and b"transfer-encoding" not in headers
+def bodyless(headers: Iterable[tuple[bytes, bytes]]) -> bool:
+    """Whether a request (its ASGI header list) has no body: HTTP/1.1 sends one only with a
+    `content-length` (other than 0) or a `transfer-encoding`, so there is nothing to count or
+    time (most GETs). One pass over the list, no dict of it: every request asks."""
+    for key, value in headers:
+        if key == b"transfer-encoding" or (key == b"content-length" and value != b"0"):
+            return False
+    return True
 
 
 def is_json(content_type: bytes | None) -> bool:
@@ -52,10 +56,10 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        headers = dict(scope.get("headers") or [])
-        if bodyless(headers):
+        if bodyless(scope.get("headers") or ()):
             await self.app(scope, receive, send)
             return
+        headers = dict(scope["headers"])
         json_body = is_json(headers.get(b"content-type"))
         limit = self.json_limit if json_body else self.limit
         setting = "ROBOMEMORY_MAX_JSON" if json_body else "ROBOMEMORY_MAX_BODY"

@@ -10,7 +10,7 @@ exception: its traceback goes to the log, the client gets a 500 problem naming t
 from __future__ import annotations
 
 import logging
-import os
+import random
 import re
 import time
 
@@ -33,7 +33,9 @@ def incoming_id(scope: Scope) -> str:
             text = value.decode("latin-1")
             if _ACCEPTED_ID.match(text):
                 return text
-    return os.urandom(16).hex()  # as random as uuid4().hex, without building a UUID per request
+    # 128 random bits like uuid4().hex, from the process's generator (seeded from the OS, reseeded
+    # in a forked worker): an id names a request, it guards nothing, so no system call per request
+    return f"{random.getrandbits(128):032x}"
 
 
 class RequestId:

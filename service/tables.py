@@ -111,17 +111,27 @@ def wanted(scope: dict[str, Any]) -> tuple[str | None, bytes]:
     query = scope.get("query_string", b"")
     if not path.startswith(TABLE_PATHS) or any(p in path for p in NOT_TABLES):
         return None, query
-    pairs = parse_qsl(query.decode("latin-1"), keep_blank_values=True)
-    fmt = next((v for k, v in pairs if k == "format"), None)
-    if fmt in MEDIA:
-        return fmt, urlencode([(k, v) for k, v in pairs if k != "format"]).encode("latin-1")
-    if fmt is not None:
-        return None, query
-    accept = dict(scope.get("headers") or []).get(b"accept", b"").decode("latin-1")
+    if b"format" in query or b"%" in query:  # else no `format` to parse out (most requests)
+        pairs = parse_qsl(query.decode("latin-1"), keep_blank_values=True)
+        fmt = next((v for k, v in pairs if k == "format"), None)
+        if fmt in MEDIA:
+            return fmt, urlencode([(k, v) for k, v in pairs if k != "format"]).encode("latin-1")
+        if fmt is not None:
+            return None, query
+    accept = accepted(scope.get("headers") or ())
     for media, name in ACCEPT.items():
         if media in accept:
             return name, query
     return None, query
+
+
+def accepted(headers: Any) -> str:
+    """The request's `Accept` header (the last one, as a dict of the list would keep), or ''."""
+    value = b""
+    for key, v in headers:
+        if key == b"accept":
+            value = v
+    return value.decode("latin-1")
 
 
 class Tables:

@@ -38,7 +38,7 @@ class BodyTimeout:
         self.app, self.seconds = app, seconds
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or bodyless(dict(scope.get("headers") or [])):
+        if scope["type"] != "http" or bodyless(scope.get("headers") or ()):
             await self.app(scope, receive, send)
             return
         body_done = False

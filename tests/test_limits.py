@@ -20,6 +20,7 @@ from memories.validation import InvalidMemory, TooLarge
 from service.app import create_app
 from service.config import Settings
 from service.interrupt import Interrupted, run_with_timeout
+from service.limits import bodyless
 from tests.factories import memory_doc
 
 OWL_HEAD = b'<?xml version="1.0"?>\n<!DOCTYPE rdf:RDF [\n'
@@ -267,3 +268,18 @@ def test_json_query_time_limit(loaded: SQLiteStore, monkeypatch: pytest.MonkeyPa
         assert body["title"] == "Query timed out" and body["timeout"] == 0.5
         monkeypatch.setattr(language, "memory_rows", real)
         assert c.post("/query", json={"find": {"actions": {}}}).status_code == 200  # and it goes on
+
+
+@pytest.mark.parametrize(
+    ("headers", "has_body"),
+    [
+        ([], False),
+        ([(b"host", b"x"), (b"content-length", b"0")], False),
+        ([(b"content-length", b"12")], True),
+        ([(b"transfer-encoding", b"chunked")], True),
+        ([(b"content-length", b"0"), (b"content-length", b"5")], True),  # conflicting: counted
+    ],
+)
+def test_what_counts_as_a_body(headers: list[tuple[bytes, bytes]], has_body: bool) -> None:
+    """The body guards step aside only for requests that cannot carry a body."""
+    assert bodyless(headers) is not has_body

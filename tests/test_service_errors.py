@@ -72,6 +72,8 @@ def test_request_id_in_header_problem_and_log_lines(app, caplog):
     assert r.status_code == 404 and r.json()["request_id"] == rid
     assert mine.headers["x-request-id"] == "trace-42" and mine.json()["request_id"] == "trace-42"
     assert odd.headers["x-request-id"] != "has spaces and {json}"
+    made = [r.headers["x-request-id"], odd.headers["x-request-id"]]
+    assert made[0] != made[1] and all(len(m) == 32 and int(m, 16) >= 0 for m in made)  # 128 bits, hex
     access = [rec for rec in caplog.records if rec.name == "robomemory.access"]
     assert {rec.request_id for rec in access} >= {rid, "trace-42"}
     assert any("/memories/nope 404" in rec.getMessage() for rec in access)

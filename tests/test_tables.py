@@ -55,3 +55,12 @@ def test_errors_stay_problem_json(client):
     r = client.get("/memories/nope/actions?format=csv")
     assert r.status_code == 404 and r.headers["content-type"].startswith("application/problem+json")
     assert client.get("/memories/tab-1/export?format=json").headers["content-type"].startswith("application/json")
+
+
+def test_format_is_read_however_the_query_spells_it(client):
+    """`format` percent-encoded, or after other parameters, asks for a table all the same; a query
+    naming no format answers JSON."""
+    assert frame(client.get("/memories/tab-1/actions?%66ormat=csv&limit=2"), "csv")["id"].size == 2
+    assert frame(client.get("/memories/tab-1/actions?limit=2&format=csv"), "csv")["id"].size == 2
+    plain = client.get("/memories/tab-1/actions?limit=2")
+    assert plain.headers["content-type"].startswith("application/json") and len(plain.json()["items"]) == 2
