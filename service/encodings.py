@@ -44,6 +44,17 @@ class Json(Response):
     def render(self, content: Any) -> bytes:
         return content if isinstance(content, bytes) else json_bytes(content)
 
+    def init_headers(self, headers: Mapping[str, str] | None = None) -> None:
+        """The two headers Starlette's `init_headers` gives a plain answer, built directly (it is
+        every pose answer's); any other answer (own headers, another type, no body) is Starlette's."""
+        if headers is not None or self.media_type != JSON or self.status_code < 200 or self.status_code in (204, 304):
+            super().init_headers(headers)
+            return
+        self.raw_headers = [(b"content-length", b"%d" % len(self.body)), (b"content-type", _JSON_BYTES)]
+
+
+_JSON_BYTES = JSON.encode("latin-1")
+
 
 #: what a route answering `Json` declares, for the OpenAPI document
 JSON_OBJECT = {200: {"content": {JSON: {"schema": {"type": "object"}}}}}
