@@ -1,6 +1,14 @@
-# Two stages: the build stage installs the dependencies (before any source, so a source change
-# reuses that layer) and then the project into a virtualenv; the runtime stage copies the
-# virtualenv and runs as an unprivileged user.
+# Three stages: the plotly stage builds the dashboards' Plotly modules from the pinned npm lock
+# (service/plotly_bundle); the build stage installs the dependencies (before any source, so a
+# source change reuses that layer) and then the project, those modules included, into a
+# virtualenv; the runtime stage copies the virtualenv and runs as an unprivileged user.
+FROM node:22-bookworm-slim AS plotly
+WORKDIR /plotly
+COPY service/plotly_bundle/package.json service/plotly_bundle/package-lock.json ./
+RUN npm ci --ignore-scripts --no-audit --no-fund --loglevel=error
+COPY service/plotly_bundle/traces.json service/plotly_bundle/build.js ./
+RUN node build.js
+
 FROM python:3.11-slim-bookworm AS build
 WORKDIR /src
 COPY pyproject.toml constraints.txt README.md ./
@@ -13,6 +21,7 @@ COPY ontology ontology
 COPY parsers parsers
 COPY memories memories
 COPY service service
+COPY --from=plotly /plotly/dist service/plotly_bundle/dist
 RUN /opt/venv/bin/pip install --no-cache-dir --no-deps -c constraints.txt .
 
 FROM python:3.11-slim-bookworm

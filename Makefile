@@ -7,7 +7,7 @@ HOST   ?= 127.0.0.1
 APT_PACKAGES := chromium libusb-1.0-0 default-jre-headless wrk
 STAMP  := $(VENV)/.installed
 PLOTLY_DIR := service/plotly_bundle
-PLOTLY := $(PLOTLY_DIR)/dist/plotly.min.js
+PLOTLY := $(PLOTLY_DIR)/dist/manifest.json
 
 .PHONY: install run test lint bench clean system-deps
 
@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
-# Plotly with the trace types the pages draw (see $(PLOTLY_DIR)/build.js), from the pinned npm lock
+# Plotly modules with the trace types the pages draw (see $(PLOTLY_DIR)/build.js), from the pinned npm lock
 $(PLOTLY): $(PLOTLY_DIR)/package.json $(PLOTLY_DIR)/package-lock.json $(PLOTLY_DIR)/traces.json $(PLOTLY_DIR)/build.js
 	cd $(PLOTLY_DIR) && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error && node build.js
 

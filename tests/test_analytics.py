@@ -14,7 +14,7 @@ from memories import analytics
 from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.config import Settings
-from service.routes.ui import plotly_bundle
+from service.routes.ui import VENDOR
 from tests.factories import memory_doc
 
 
@@ -177,9 +177,11 @@ def test_ui_pages_are_html_shells(client: TestClient, path: str):
 def test_ui_memory_page_static_files_and_plotly_bundle(client: TestClient):
     assert client.get("/ui/memories/a").status_code == 200
     assert client.get("/ui/memories/nope").status_code == 404
-    js = client.get("/ui/static/vendor/plotly.min.js")
-    assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript") and len(js.content) > 1e6
-    assert b"Plotly" in js.content[:400]
+    js = client.get("/ui/static/vendor/plotly.js")
+    assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
+    assert b"plotly.js v" in js.content[:200] and b"window.Plotly=" in js.content
+    assert client.get("/ui/static/vendor/manifest.json").status_code == 404  # the build's files only
+    assert client.get("/ui/static/vendor/..%2Fbuild.js").status_code == 404
     assert client.get("/ui/static/app.css").headers["content-type"].startswith("text/css")
     assert client.get("/ui/static/%2E%2E/routes/ui.py").status_code == 404
     assert client.get("/ui/static/nothere.js").status_code == 404
@@ -189,8 +191,13 @@ def test_ui_memory_page_static_files_and_plotly_bundle(client: TestClient):
 def test_ui_static_files_are_named_by_content_hash_cached_for_good_and_gzipped(client: TestClient):
     html = client.get("/ui/memories/a").text
     urls = dict(re.findall(r'"/ui/static/([\w./-]+)\?v=([0-9a-f]{16})"', html))
-    assert {"app.css", "common.js", "memory.js", "tree.js", "vendor/plotly.min.js"} <= set(urls)
-    assert urls["vendor/plotly.min.js"] == hashlib.sha256(plotly_bundle().read_bytes()).hexdigest()[:16]
+    assert {"app.css", "common.js", "memory.js", "tree.js", "vendor/plotly.js", "vendor/plotly-3d.js"} <= set(urls)
+    entry = VENDOR / "plotly.js"
+    assert urls["vendor/plotly.js"] == hashlib.sha256(entry.read_bytes()).hexdigest()[:16]
+    chunks = re.findall(r'<link rel="modulepreload" href="/ui/static/vendor/(chunk-\w+\.js)">', html)
+    assert chunks and all(f"./{c}".encode() in entry.read_bytes() for c in chunks)  # the URLs it imports
+    chunk = client.get(f"/ui/static/vendor/{chunks[0]}")  # named by its content: immutable as it is
+    assert chunk.status_code == 200 and chunk.headers["cache-control"] == "public, max-age=31536000, immutable"
     # the current hash: immutable for a year; no hash or an old one: revalidate
     current = client.get(f"/ui/static/memory.js?v={urls['memory.js']}")
     assert current.headers["cache-control"] == "public, max-age=31536000, immutable"
@@ -198,17 +205,17 @@ def test_ui_static_files_are_named_by_content_hash_cached_for_good_and_gzipped(c
     assert client.get("/ui/static/memory.js?v=0123456789abcdef").headers["cache-control"] == "no-cache"
     assert current.headers["content-encoding"] == "gzip" and "ActionTree" in client.get("/ui/static/tree.js").text
     # Plotly's bundle: compressed once, the same bytes once decompressed; 304 for its ETag
-    raw = client.get("/ui/static/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
-    assert "content-encoding" not in raw.headers and raw.content == plotly_bundle().read_bytes()
+    raw = client.get("/ui/static/vendor/plotly.js", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in raw.headers and raw.content == entry.read_bytes()
     assert raw.headers["cache-control"] == "no-cache"
-    packed = client.stream("GET", f"/ui/static/vendor/plotly.min.js?v={urls['vendor/plotly.min.js']}",
+    packed = client.stream("GET", f"/ui/static/vendor/plotly.js?v={urls['vendor/plotly.js']}",
                            headers={"Accept-Encoding": "gzip"})  # fmt: skip
     with packed as r:
         body = b"".join(r.iter_raw())
         assert r.headers["content-encoding"] == "gzip" and r.headers["vary"] == "Accept-Encoding"
         assert r.headers["cache-control"] == "public, max-age=31536000, immutable"
     assert len(body) < len(raw.content) / 2 and gzip.decompress(body) == raw.content
-    again = client.get("/ui/static/vendor/plotly.min.js", headers={"If-None-Match": raw.headers["etag"]})
+    again = client.get("/ui/static/vendor/plotly.js", headers={"If-None-Match": raw.headers["etag"]})
     assert again.status_code == 304 and again.content == b""
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import yaml
@@ -54,12 +55,25 @@ def test_api_does_not_reingest_samples_and_samples_are_behind_a_profile():
 
 def test_dockerfile_is_multi_stage_non_root_with_dependencies_before_sources():
     lines = [line.strip() for line in (ROOT / "Dockerfile").read_text().splitlines()]
-    assert sum(line.startswith("FROM ") for line in lines) == 2
+    assert sum(line.startswith("FROM ") for line in lines) == 3
     users = [line.split()[1] for line in lines if line.startswith("USER ")]
     assert users and users[-1] not in ("root", "0")
     first_source = min(i for i, line in enumerate(lines) if line.startswith("COPY core"))
     deps = min(i for i, line in enumerate(lines) if "pip install" in line and "constraints.txt" in line)
     assert deps < first_source, "dependencies are installed before the sources are copied"
+
+
+def test_the_image_builds_and_installs_the_dashboards_plotly():
+    lines = [line.strip() for line in (ROOT / "Dockerfile").read_text().splitlines()]
+    stage = lines.index(next(line for line in lines if line.startswith("FROM node:")))
+    assert any("npm ci" in line for line in lines[stage:]) and "RUN node build.js" in lines
+    copy = lines.index("COPY --from=plotly /plotly/dist service/plotly_bundle/dist")
+    install = max(i for i, line in enumerate(lines) if "pip install" in line and "--no-deps" in line)
+    assert lines.index("COPY service service") < copy < install  # into the package before it is installed
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["service"]
+    assert "plotly_bundle/dist/*" in data
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert "**/node_modules" in ignored and ".venv" in ignored
 
 
 # ------------------------------------------------------------------ profile `scale`

@@ -1,9 +1,10 @@
-"""The Plotly bundle the pages load: built by `make install` from plotly.js's npm release with the
-trace types in `service/plotly_bundle/traces.json`, and the only thing served as Plotly.
+"""The Plotly the pages load: built by `make install` from plotly.js's npm release with the trace
+types in `service/plotly_bundle/traces.json`, as ES modules (the 2-D traces first, the 3-D ones
+when a scene is drawn), and the only Plotly served.
 
-A page drawing a trace type the bundle lacks would fail only in the browser, and only on the page
+A page drawing a trace type the build lacks would fail only in the browser, and only on the page
 that draws it, so the trace types named in the static scripts are checked against the list here,
-and the list against what the built bundle registers (in Chromium, `tests/test_ui_browser.py`).
+and the list against what the built modules register (in Chromium, `tests/test_ui_browser.py`).
 """
 
 from __future__ import annotations
@@ -23,34 +24,49 @@ from service.routes import ui
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLE_DIR = ROOT / "service" / "plotly_bundle"
-TRACES = json.loads((BUNDLE_DIR / "traces.json").read_text())
-#: every `type: "<trace>"` of a Plotly trace in the pages' scripts; other `type:` keys (an input's,
-#: an axis's, a performance observer's) are told apart by their values
+BUNDLES: dict[str, list[str]] = json.loads((BUNDLE_DIR / "traces.json").read_text())
+#: the value of a `type:` key that is not a Plotly trace's (an input's, an axis's, an observer's)
 NOT_TRACES = {"button", "checkbox", "submit", "category", "resource", "date", "linear", "log", "text", "file"}
+STATIC = ROOT / "service" / "static"
 
 
-def trace_types_in_scripts() -> set[str]:
-    found: set[str] = set()
-    for script in (ROOT / "service" / "static").glob("*.js"):
-        found |= set(re.findall(r'type:\s*"([a-z0-9]+)"', script.read_text())) - NOT_TRACES
-        found |= set(re.findall(r'"(scatter(?:gl|3d)?)"', script.read_text()))
-    return found
+def trace_types_in(script: Path) -> set[str]:
+    text = script.read_text()
+    return (set(re.findall(r'type:\s*"([a-z0-9]+)"', text)) - NOT_TRACES) | set(
+        re.findall(r'"(scatter(?:gl|3d))"', text)
+    )
 
 
-def test_the_bundle_is_built_and_is_what_the_pages_get(tmp_path: Path):
-    assert ui.PLOTLY_BUILT.is_file(), f"{ui.PLOTLY_BUILT} missing: `make install` builds it (npm ci, node build.js)"
-    assert ui.plotly_bundle() == ui.PLOTLY_BUILT
-    head = ui.PLOTLY_BUILT.read_text()[:300]
-    assert f"traces: {', '.join(TRACES)};" in head, head
-    with TestClient(create_app(Settings(), SQLiteStore(tmp_path))) as client:
-        served = client.get("/ui/static/vendor/plotly.min.js", headers={"Accept-Encoding": "identity"})
-        assert served.status_code == 200 and served.content == ui.PLOTLY_BUILT.read_bytes()
+@pytest.fixture
+def client(tmp_path: Path):
+    with TestClient(create_app(Settings(), SQLiteStore(tmp_path))) as c:
+        yield c
 
 
-def test_every_trace_type_the_pages_draw_is_in_the_bundle():
-    used = trace_types_in_scripts()
+def test_the_build_is_there_and_lists_every_bundle():
+    assert (ui.VENDOR / "manifest.json").is_file(), f"{ui.VENDOR} missing: {ui.NOT_BUILT}"
+    manifest = ui.vendor_manifest()
+    assert {name: b["traces"] for name, b in manifest["bundles"].items()} == BUNDLES
+    for bundle in manifest["bundles"].values():
+        entry = (ui.VENDOR / bundle["file"]).read_text()
+        assert entry.startswith(f"/* plotly.js v{manifest['version']} (MIT)")
+        assert all(f"./{chunk}" in entry for chunk in bundle["imports"])  # its imports, by these names
+
+
+def test_every_trace_type_the_pages_draw_is_built():
+    used = {t for script in STATIC.glob("*.js") for t in trace_types_in(script)}
     assert {"bar", "pie", "scatter", "scattergl", "scatter3d"} <= used  # the scan sees the pages' charts
-    assert used <= set(TRACES), f"drawn but not bundled: {sorted(used - set(TRACES))}"
+    built = {t for traces in BUNDLES.values() for t in traces}
+    assert used <= built, f"drawn but not built: {sorted(used - built)}"
+
+
+def test_3d_traces_are_drawn_only_by_a_script_that_loads_them():
+    """`RM.plotly()` brings the first bundle's traces; a 3-D one needs `RM.plotly3d()` first."""
+    later = set(BUNDLES["plotly-3d"])
+    for script in STATIC.glob("*.js"):
+        if trace_types_in(script) & later:
+            callers = [s for s in STATIC.glob("*.js") if "RM.plotly3d()" in s.read_text()]
+            assert callers, f"{script.name} draws {sorted(trace_types_in(script) & later)}; nothing loads them"
 
 
 def test_the_build_pins_plotly_and_its_tools():
@@ -61,20 +77,28 @@ def test_the_build_pins_plotly_and_its_tools():
         assert lock["packages"][f"node_modules/{name}"]["version"] == version
 
 
-def test_without_the_build_the_python_packages_full_bundle_is_served(monkeypatch, caplog):
-    monkeypatch.setattr(ui, "PLOTLY_BUILT", Path("/nonexistent/plotly.min.js"))
-    ui.plotly_bundle.cache_clear()
-    try:
-        with caplog.at_level(logging.WARNING, logger=ui.__name__):
-            path = ui.plotly_bundle()
-        assert path.name == "plotly.min.js" and path.parent.name == "package_data" and path.is_file()
-        assert "was not built" in caplog.text
-    finally:
-        ui.plotly_bundle.cache_clear()
+def test_pages_preload_the_modules_they_import(client: TestClient):
+    for page in ("/ui/summary", "/ui/query"):
+        html = client.get(page).text
+        preloads = re.findall(r'<link rel="modulepreload" href="([^"]+)">', html)
+        assert preloads == ui.plotly_preloads(), page
+        for url in preloads:
+            r = client.get(url, headers={"Accept-Encoding": "gzip"})
+            assert r.status_code == 200 and r.headers["cache-control"] == ui.IMMUTABLE, url
+            assert r.headers["content-type"].startswith("text/javascript")
 
 
-@pytest.fixture(autouse=True)
-def _fresh_bundle_choice():
-    ui.plotly_bundle.cache_clear()
-    yield
-    ui.plotly_bundle.cache_clear()
+def test_only_the_builds_files_are_served(client: TestClient):
+    for name in ("manifest.json", "..%2F..%2Fapp.py", "chunk-ZZZZZZZZ.js", "plotly.min.js"):
+        r = client.get(f"/ui/static/vendor/{name}")
+        assert r.status_code == 404, name
+
+
+def test_without_the_build_pages_still_render_and_plotly_says_how_to_build_it(client, monkeypatch, caplog):
+    monkeypatch.setattr(ui, "VENDOR", Path("/nonexistent/dist"))
+    with caplog.at_level(logging.ERROR, logger=ui.__name__):
+        page = client.get("/ui/summary")
+        assert page.status_code == 200 and "modulepreload" not in page.text
+        r = client.get("/ui/static/vendor/plotly.js")
+    assert r.status_code == 404 and "make install" in r.json()["detail"]
+    assert "make install" in caplog.text

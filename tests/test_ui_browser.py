@@ -235,19 +235,22 @@ def test_summary_donuts_show_the_api_figures(live: Live, browser: Any):
 
 
 def test_the_pages_plotly_has_every_trace_type_they_draw_and_no_other(live: Live, browser: Any):
-    """The bundle `make install` builds (service/plotly_bundle): its trace list, registered in Chromium."""
+    """The modules `make install` builds (service/plotly_bundle): the 2-D traces when a page first
+    draws, the 3-D ones registered into the same Plotly by `RM.plotly3d()`."""
     memory = require_sample(live, "pr2_pick_and_place")
-    wanted = json.loads((ROOT / "service" / "plotly_bundle" / "traces.json").read_text())
+    bundles = json.loads((ROOT / "service" / "plotly_bundle" / "traces.json").read_text())
+    package = json.loads((ROOT / "service" / "plotly_bundle" / "package.json").read_text())
+    traces = "Object.keys(Plotly.PlotSchema.get().traces).sort()"
     with opened(browser, f"{live.base}/ui/summary?memory={memory}") as (page, _):
         page.wait_for_selector("#pie-time .main-svg")
-        registered = page.evaluate("Object.keys(Plotly.PlotSchema.get().traces)")
-        assert sorted(registered) == sorted(wanted)
-        assert (
-            page.evaluate("Plotly.version")
-            == json.loads((ROOT / "service" / "plotly_bundle" / "package.json").read_text())["devDependencies"][
-                "plotly.js"
-            ]
+        assert page.evaluate(traces) == sorted(bundles["plotly"])
+        assert page.evaluate("Plotly.version") == package["devDependencies"]["plotly.js"]
+        same = page.evaluate(
+            "(async () => { const before = Plotly; const p = await RM.plotly3d();"
+            " return p === before && p === window.Plotly; })()"
         )
+        assert same  # one Plotly: the 3-D traces are registered into it
+        assert page.evaluate(traces) == sorted(bundles["plotly"] + bundles["plotly-3d"])
 
 
 # ----------------------------------------------------------------------------- memory view

@@ -5,11 +5,11 @@ fetched by their scripts with the token the login form keeps in the tab's sessio
 (`common.js`). Their scripts fetch the REST API (`/memories`,
 `/analytics/*`, the pose, ESEC, agreement and query endpoints). `service/static/` is served by
 Starlette's `StaticFiles`, gzipped by Starlette's `GZipMiddleware`. Nothing is fetched from the
-internet: Plotly is the bundle `make install` builds from the npm release of plotly.js with only
-the trace types the pages draw (`service/plotly_bundle/`: 2.1 MB, 0.65 MB gzipped, a third of the
-full bundle's evaluation time in a cold browser), compressed once per process. Where it was not
-built (a plain `pip install`), the full bundle inside the `plotly` Python package is served
-instead, with a warning in the log: every page works, only slower to start.
+internet: Plotly is what `make install` builds from the npm release of plotly.js with only the
+trace types the pages draw (`service/plotly_bundle/`), as ES modules under `/ui/static/vendor/`:
+`plotly.js` with the 2-D traces (1.5 MB with its chunk, 0.47 MB gzipped), `plotly-3d.js` adding
+the 3-D ones when a scene is drawn; each file compressed once per process. The full bundle
+(4.8 MB) took a cold browser 0.9 s to evaluate, the 2-D modules take 0.13 s.
 
 Caching: pages name every static file with its content hash (`asset` in the templates:
 `/ui/static/app.css?v=<hash>`). A request that names the current hash is answered as immutable
@@ -21,7 +21,9 @@ stale scripts.
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
+import re
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -58,31 +60,49 @@ NAV = (
 )
 
 
-#: built by `make install` (service/plotly_bundle/build.js)
-PLOTLY_BUILT = HERE / "plotly_bundle" / "dist" / "plotly.min.js"
+#: built by `make install` (service/plotly_bundle/build.js): ES modules and their manifest
+VENDOR = HERE / "plotly_bundle" / "dist"
+#: esbuild names the shared chunks by their content hash: immutable under any URL
+CHUNK = re.compile(r"vendor/chunk-[A-Z0-9]{8}\.js")
+NOT_BUILT = "Plotly was not built: `make install` builds it (service/plotly_bundle)"
 
 
 @cache
-def plotly_bundle() -> Path:
-    """The Plotly bundle to serve: ours where it was built, else the Python package's full one."""
-    if PLOTLY_BUILT.is_file():
-        return PLOTLY_BUILT
-    import plotly
+def _manifest(mtime_ns: int) -> dict[str, Any]:
+    return json.loads((VENDOR / "manifest.json").read_text())
 
-    path = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+
+def vendor_manifest() -> dict[str, Any]:
+    """Plotly's modules (`dist/manifest.json`): per bundle its file and the chunks it imports."""
+    path = VENDOR / "manifest.json"
     if not path.is_file():
-        raise Problem(404, "Plotly bundle missing", f"neither {PLOTLY_BUILT} nor {path} is installed")
-    log.warning("%s was not built (make install builds it): serving the full bundle %s", PLOTLY_BUILT, path)
-    return path
+        raise Problem(404, "Plotly bundle missing", NOT_BUILT)
+    return _manifest(path.stat().st_mtime_ns)
 
 
-VENDOR_PLOTLY = "vendor/plotly.min.js"
+def vendor_files() -> set[str]:
+    """Every file of the Plotly build a page may load."""
+    bundles = vendor_manifest()["bundles"].values()
+    return {b["file"] for b in bundles} | {i for b in bundles for i in b["imports"]}
+
+
+def plotly_preloads(bundle: str = "plotly") -> list[str]:
+    """URLs a page preloads to have `bundle` ready: the entry by its hash, its chunks by their
+    own names (the URLs the entry imports them by, so the browser fetches each once)."""
+    try:
+        entry = vendor_manifest()["bundles"][bundle]
+    except Problem:
+        log.error(NOT_BUILT)
+        return []
+    return [asset(f"vendor/{entry['file']}")] + [f"/ui/static/vendor/{name}" for name in entry["imports"]]
+
+
 IMMUTABLE = "public, max-age=31536000, immutable"
 REVALIDATE = "no-cache"
 
 
 def asset_path(name: str) -> Path:
-    return plotly_bundle() if name == VENDOR_PLOTLY else STATIC / name
+    return VENDOR / name.removeprefix("vendor/") if name.startswith("vendor/") else STATIC / name
 
 
 @cache
@@ -91,8 +111,12 @@ def _digest(path: Path, mtime_ns: int) -> str:
 
 
 def asset_version(name: str) -> str:
-    """The content hash of a static file (recomputed when the file changes)."""
+    """The content hash of a static file (recomputed when the file changes); "missing" for a
+    vendor file not built (its route answers 404 saying so)."""
     path = asset_path(name)
+    if name.startswith("vendor/") and not path.is_file():
+        log.error(NOT_BUILT)
+        return "missing"
     return _digest(path, path.stat().st_mtime_ns)
 
 
@@ -103,11 +127,14 @@ def asset(name: str) -> str:
 
 def cache_control(name: str, query_string: bytes) -> str:
     """Immutable when the request names the file's current hash, else revalidate."""
+    if CHUNK.fullmatch(name):
+        return IMMUTABLE
     named = parse_qs(query_string.decode("latin-1")).get("v", [""])[0]
     return IMMUTABLE if named == asset_version(name) else REVALIDATE
 
 
 templates.env.globals["asset"] = asset
+templates.env.globals["plotly_preloads"] = plotly_preloads
 
 
 def page(request: Request, template: str, title: str, **context: Any) -> HTMLResponse:
@@ -159,23 +186,26 @@ def memory_page(request: Request, memory_id: str) -> HTMLResponse:
 
 
 @cache
-def plotly_gzipped(path: Path, mtime_ns: int) -> bytes:
-    """The bundle gzipped, once per process and version (GZipMiddleware would redo it per request)."""
+def vendor_gzipped(path: Path, mtime_ns: int) -> bytes:
+    """A Plotly file gzipped, once per process and version (GZipMiddleware would redo it per request)."""
     return compression.compress(path.read_bytes())
 
 
-@router.get("/static/vendor/plotly.min.js")
-def plotly_js(request: Request) -> Response:
-    path = plotly_bundle()
+@router.get("/static/vendor/{name}")
+def vendor_js(request: Request, name: str) -> Response:
+    """Plotly's modules (see the module docstring), with the static files' caching rules."""
+    if name not in vendor_files():
+        raise Problem(404, "Not found", f"no file {name} in the Plotly build")
+    path = VENDOR / name
     headers = {
-        "Cache-Control": cache_control(VENDOR_PLOTLY, request.scope["query_string"]),
-        "ETag": f'"{asset_version(VENDOR_PLOTLY)}"',
+        "Cache-Control": cache_control(f"vendor/{name}", request.scope["query_string"]),
+        "ETag": f'"{asset_version(f"vendor/{name}")}"',
         "Vary": "Accept-Encoding",
     }
     if request.headers.get("if-none-match") == headers["ETag"]:
         return Response(status_code=304, headers=headers)
     if compression.accepts_gzip(request):
-        body = plotly_gzipped(path, path.stat().st_mtime_ns)
+        body = vendor_gzipped(path, path.stat().st_mtime_ns)
         return Response(body, media_type="text/javascript", headers={**headers, "Content-Encoding": "gzip"})
     return FileResponse(path, media_type="text/javascript", headers=headers)
 

@@ -224,36 +224,45 @@ const RM = (() => {
    *  times the pixels to draw (slow without a GPU, as in headless Chromium), with no gain. */
   const PLOTLY_CONFIG = { responsive: true, displaylogo: false, plotGlPixelRatio: Math.min(4, Math.max(1, window.devicePixelRatio || 1)) };
 
-  /** Plotly's URL, named by its content hash (base.html), so that it is cached for good. */
-  const PLOTLY_URL = (document.currentScript && document.currentScript.dataset.plotly) || "/ui/static/vendor/plotly.min.js";
+  /** Plotly's ES modules (service/plotly_bundle), named by their content hash (base.html), so that
+   *  they are cached for good: the 2-D traces, and the 3-D ones registered into the same Plotly. */
+  const PLOTLY_URL = document.currentScript && document.currentScript.dataset.plotly;
+  const PLOTLY_3D_URL = document.currentScript && document.currentScript.dataset.plotly3d;
   let plotlyLoading = null;
+  let plotly3dLoading = null;
 
-  /** Resolves once Plotly's bundle has been fetched (a page preloads it), without running it:
-   *  its resource timing entry appears when the response is complete. */
+  /** Resolves once the Plotly modules this page preloads (`<link rel=modulepreload>`) are fetched,
+   *  without running them: a resource timing entry appears when a response is complete. */
   function plotlyFetched() {
-    const url = new URL(PLOTLY_URL, location.href).href;
+    const urls = [...document.querySelectorAll('link[rel="modulepreload"]')].map((l) => l.href);
     return new Promise((resolve) => {
-      const watch = new PerformanceObserver((list) => {
-        if (list.getEntriesByName(url).length) { watch.disconnect(); resolve(); }
+      const watch = new PerformanceObserver(() => {
+        const done = new Set(performance.getEntriesByType("resource").map((e) => e.name));
+        if (urls.every((u) => done.has(u))) { watch.disconnect(); resolve(); }
       });
       watch.observe({ type: "resource", buffered: true });
     });
   }
 
-  /** Plotly, loading its bundle on first use: parsing it takes the browser's main thread for a
-   *  while, so a page draws what needs no chart first and asks for Plotly after. */
+  /** Plotly with the 2-D traces (also `window.Plotly`), evaluating its modules on first use:
+   *  that takes the main thread for a while, so a page draws what needs no chart first. */
   function plotly() {
-    if (window.Plotly) return Promise.resolve(window.Plotly);
     if (!plotlyLoading) {
-      plotlyLoading = new Promise((resolve, reject) => {
-        const script = document.createElement("script");
-        script.src = PLOTLY_URL;
-        script.addEventListener("load", () => { performance.mark("rm:plotly-evaluated"); resolve(window.Plotly); });
-        script.addEventListener("error", () => reject(new Error("could not load Plotly")));
-        document.head.append(script);
-      });
+      plotlyLoading = import(PLOTLY_URL).then(
+        (m) => { performance.mark("rm:plotly-evaluated"); return m.default; },
+        (err) => { plotlyLoading = null; throw new Error(`could not load Plotly (${err.message})`); });
     }
     return plotlyLoading;
+  }
+
+  /** Plotly with the 3-D traces too (a scene): the 2-D modules, then the 3-D ones registered into them. */
+  function plotly3d() {
+    if (!plotly3dLoading) {
+      plotly3dLoading = plotly().then(() => import(PLOTLY_3D_URL)).then(
+        (m) => m.default,
+        (err) => { plotly3dLoading = null; throw new Error(`could not load Plotly's 3-D traces (${err.message})`); });
+    }
+    return plotly3dLoading;
   }
 
   /** Resolves after the next frame is painted (its animation frame, then a task after it). */
@@ -276,6 +285,6 @@ const RM = (() => {
   return {
     whenUsable, painted, fetchJSON, token, setToken, el, say, problemText, memoryIds, query,
     parseTime, fmtTime, fmtNum, fmtSeconds, selectionForm, scopeText, memoryNames, memoryLabel, memoryOptions,
-    PALETTE, PLOTLY_CONFIG, plotly, plotlyFetched,
+    PALETTE, PLOTLY_CONFIG, plotly, plotly3d, plotlyFetched,
   };
 })();

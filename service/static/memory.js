@@ -371,7 +371,7 @@
     const div = document.getElementById("scene3d");
     const form = document.getElementById("scene-form");
     RM.say("scene-status", "Loading the scene…");
-    const r = await RM.fetchJSON(`/memories/${ENC}/scene`);
+    const [r] = await Promise.all([RM.fetchJSON(`/memories/${ENC}/scene`), RM.plotly3d()]);
     if (!r.ok) { RM.say("scene-status", `Could not load the scene: ${RM.problemText(r.problem)}`, "warn"); div.dataset.ready = "true"; return; }
     const data = r.data;
     if (!data.frames.length && !data.objects.length) {

@@ -140,7 +140,7 @@
     RM.say("status", "Running…");
     downloads.hidden = true;
     delete document.getElementById("main").dataset.ready;
-    const r = await RM.fetchJSON(req.url, req.init);
+    const [r] = await Promise.all([RM.fetchJSON(req.url, req.init), RM.plotly()]);
     if (!r.ok) {
       const where = (r.problem.errors || []).map((e) => `${e.pointer || "/"}: ${e.detail}`).join("; ");
       RM.say("status", `Query rejected (${r.status}): ${RM.problemText(r.problem)}${where ? ` — ${where}` : ""}`, "error");

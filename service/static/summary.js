@@ -102,7 +102,10 @@
     RM.selectionForm();
     document.getElementById("scope").textContent = RM.scopeText(ids);
     RM.say("status", "Loading…");
-    const r = await RM.fetchJSON("/analytics/summary" + RM.query({ memory: ids.length ? ids.join(",") : null }));
+    const [r] = await Promise.all([
+      RM.fetchJSON("/analytics/summary" + RM.query({ memory: ids.length ? ids.join(",") : null })),
+      RM.plotly(),
+    ]);
     if (!r.ok) {
       RM.say("status", `Could not load the summary: ${RM.problemText(r.problem)}`, "error");
       document.getElementById("main").dataset.ready = "true";
