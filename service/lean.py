@@ -39,6 +39,10 @@ Handler = Callable[[Request], Coroutine[Any, Any, Response]]
 Guard = Callable[[Request], Awaitable[Any]]
 
 
+#: defaults shared as they are (FastAPI deep-copies a default per request; these cannot change)
+_IMMUTABLE = (type(None), bool, int, float, str, bytes)
+
+
 @dataclass(frozen=True)
 class Param:
     """One path or query parameter, read and validated the way FastAPI reads it."""
@@ -47,20 +51,32 @@ class Param:
     alias: str  # the name in the URL
     where: str  # "path" or "query"
     field: Any  # FastAPI's ModelField: `validate(value, {}, loc=...)`
+    required: bool
+    #: the default when it is one constant, shared as it is (FastAPI deep-copies the default per
+    #: request, which only a mutable default or a factory needs)
+    constant: bool
+    default: Any
+
+    @classmethod
+    def of(cls, field: Any, where: str) -> Param:
+        info = field.field_info
+        required = info.is_required()
+        constant = not required and info.default_factory is None and isinstance(info.default, _IMMUTABLE)
+        return cls(field.name, field.alias, where, field, required, constant, info.default if constant else None)
 
     def read(self, received: Mapping[str, Any], values: dict[str, Any], errors: list[Any]) -> None:
         raw = received.get(self.alias)
-        loc = (self.where, self.alias)
         if raw is None:
-            info = self.field.field_info
-            if info.is_required():
+            if self.required:
+                loc = (self.where, self.alias)
                 errors.append({"type": "missing", "loc": loc, "msg": "Field required", "input": None})
                 return
-            if not info.validate_default:
-                values[self.name] = deepcopy(self.field.default)
+            default = self.default if self.constant else deepcopy(self.field.default)
+            if not self.field.field_info.validate_default:
+                values[self.name] = default
                 return
-            raw = deepcopy(self.field.default)
-        value, problems = self.field.validate(raw, {}, loc=loc)
+            raw = default
+        value, problems = self.field.validate(raw, {}, loc=(self.where, self.alias))
         if problems:
             errors.extend(problems)
         else:
@@ -110,8 +126,8 @@ def lean_handler(dependant: Dependant) -> Handler | None:
     )
     if not lean or endpoint is None:
         return None
-    path = [Param(f.name, f.alias, "path", f) for f in dependant.path_params]
-    query = [Param(f.name, f.alias, "query", f) for f in dependant.query_params]
+    path = [Param.of(f, "path") for f in dependant.path_params]
+    query = [Param.of(f, "query") for f in dependant.query_params]
     request_name = dependant.request_param_name
     checks = [g for g in guards if g is not None]
 
@@ -123,7 +139,7 @@ def lean_handler(dependant: Dependant) -> Handler | None:
         for p in path:
             p.read(request.path_params, values, errors)
         if query:
-            received = request.query_params
+            received = dict(request.query_params.items())  # the last of repeated ones, as FastAPI reads
             for p in query:
                 p.read(received, values, errors)
         if errors:
@@ -139,10 +155,12 @@ def lean_handler(dependant: Dependant) -> Handler | None:
 class LeanRoute(APIRoute):
     """An `APIRoute` answered by `lean_handler` when its shape allows (see the module docstring).
 
-    FastAPI builds a route's handler once per inclusion, with the inclusion's dependencies (the
-    app-wide guards among them) in the dependant it then solves per request. The lean handler
-    runs exactly those, so it is only built from that effective dependant: reached any other
-    way (no inclusion found), the route keeps FastAPI's standard handler.
+    FastAPI builds a route's handler when the route is declared, from the route's dependant, and
+    again once per inclusion of its router, from the inclusion's effective dependant (the app-wide
+    guards among its dependencies). The lean handler runs exactly the dependencies of the
+    dependant it is built from, so each is lean or standard on its own: a route declared on the
+    app's router (`service.routing`) is served with its own dependant, an included one with the
+    inclusion's.
     """
 
     def get_route_handler(self) -> Handler:
@@ -150,11 +168,23 @@ class LeanRoute(APIRoute):
         # FastAPI keeps the inclusion being built in a context variable of its routing module
         context = getattr(routing, "_effective_route_context_var", None)
         effective = context.get() if context is not None else None
-        if effective is None or getattr(effective, "original_route", None) is not self:
+        if effective is None:
+            dependant = getattr(self, "dependant", None)
+        elif getattr(effective, "original_route", None) is self:
+            dependant = getattr(effective, "dependant", None)
+        else:
             return standard
-        dependant = getattr(effective, "dependant", None)
         handler = lean_handler(dependant) if isinstance(dependant, Dependant) else None
         if handler is None:
             return standard
-        self.lean_inclusions = getattr(self, "lean_inclusions", 0) + 1  # what tests check
+        self.lean_dependants = [*getattr(self, "lean_dependants", ()), dependant]
         return handler
+
+
+def served_lean(route: Any) -> bool:
+    """Whether a route as an app serves it (a `RouteContext` of `fastapi.routing.iter_route_contexts`,
+    or a route itself) has the lean handler: its effective dependant is one a lean handler was
+    built from."""
+    original = getattr(route, "original_route", route)
+    dependant = getattr(route, "dependant", None)
+    return any(d is dependant for d in getattr(original, "lean_dependants", ()))
