@@ -14,15 +14,14 @@ from fastapi_offline import FastAPIOffline
 from memories.store.base import Store
 from service import openapi, problems
 from service.auth import PUBLIC, authorize, role
+from service.body import BodyGuard
 from service.config import Settings
-from service.limits import BodyLimit
 from service.request_id import RequestId
 from service.routes import ui
 from service.routing import add_routes, ours_first
 from service.state import close_sparql
 from service.strict_params import reject_unknown_params
 from service.tables import Tables
-from service.timeouts import BodyTimeout
 
 #: routers by module; each exports `router`. Add a resource by adding its module here.
 #: A request is matched against the routes in this order, one by one (`service.routing`): the hot
@@ -97,8 +96,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.mount("/ui/static", ui.static_files, name="static")
     public_docs(app)
     openapi.install(app)
-    app.add_middleware(BodyLimit, limit=settings.max_body, json_limit=settings.max_json)
-    app.add_middleware(BodyTimeout, seconds=settings.body_timeout)
+    app.add_middleware(BodyGuard, limit=settings.max_body, json_limit=settings.max_json, seconds=settings.body_timeout)
     if settings.cors_origins:  # off unless configured: browsers then refuse cross-origin reads
         app.add_middleware(
             CORSMiddleware,

@@ -1,4 +1,4 @@
-"""Request-body size limits as plain ASGI middleware, so oversized uploads never reach parsing.
+"""Request-body size limits, so oversized uploads never reach parsing (`service.body` applies them).
 
 A JSON body has its own, smaller bound (`max_json`: decoded JSON costs many times its size in
 memory); every other body, multipart uploads of `.npz` parts included, may be `max_body`.
@@ -6,7 +6,7 @@ memory); every other body, multipart uploads of `.npz` parts included, may be `m
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -47,38 +47,27 @@ def is_json(content_type: bytes | None) -> bool:
     return media == b"application/json" or media.endswith(b"+json")
 
 
-class BodyLimit:
-    def __init__(self, app: ASGIApp, limit: int, json_limit: int | None = None):
-        self.app, self.limit = app, limit
-        self.json_limit = limit if json_limit is None else min(limit, json_limit)
+def counting(receive: Receive, limit: int) -> Receive:
+    """`receive` raising `BodyTooLarge` once the body it has passed on exceeds `limit` bytes."""
+    seen = 0
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        if bodyless(scope.get("headers") or ()):
-            await self.app(scope, receive, send)
-            return
-        headers = dict(scope["headers"])
-        json_body = is_json(headers.get(b"content-type"))
-        limit = self.json_limit if json_body else self.limit
-        setting = "ROBOMEMORY_MAX_JSON" if json_body else "ROBOMEMORY_MAX_BODY"
-        declared = headers.get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > limit:
-            await too_large(limit, setting).send(send)
-            return
-        seen = 0
+    async def counting_receive() -> Message:
+        nonlocal seen
+        message = await receive()
+        if message["type"] == "http.request":
+            seen += len(message.get("body", b""))
+            if seen > limit:
+                raise BodyTooLarge
+        return message
 
-        async def counting_receive() -> Message:
-            nonlocal seen
-            message = await receive()
-            if message["type"] == "http.request":
-                seen += len(message.get("body", b""))
-                if seen > limit:
-                    raise BodyTooLarge
-            return message
+    return counting_receive
 
-        await guarded(self.app, scope, counting_receive, send, BodyTooLarge, lambda: too_large(limit, setting))
+
+def body_limit(headers: Mapping[bytes, bytes], limit: int, json_limit: int) -> tuple[int, str]:
+    """(the byte limit of a request's body, the setting that sets it): JSON has its own."""
+    if is_json(headers.get(b"content-type")):
+        return min(limit, json_limit), "ROBOMEMORY_MAX_JSON"
+    return limit, "ROBOMEMORY_MAX_BODY"
 
 
 async def guarded(
@@ -86,11 +75,11 @@ async def guarded(
     scope: Scope,
     receive: Receive,
     send: Send,
-    error: type[BaseException],
-    problem: Callable[[], Problem],
+    problems: Mapping[type[BaseException], Callable[[], Problem]],
 ) -> None:
-    """Run `app` on a guarded `receive` that raises `error` to abort the request: the client then
-    gets `problem()`, unless the response has started already (the connection just ends)."""
+    """Run `app` on a guarded `receive` that raises one of the `problems`' errors to abort the
+    request: the client then gets its problem, unless the response has started already (the
+    connection just ends)."""
     started = False
 
     async def tracking_send(message: dict[str, Any]) -> None:
@@ -102,7 +91,8 @@ async def guarded(
     try:
         await app(scope, receive, tracking_send)
     except Exception as exc:
-        if not raised(exc, error):
+        problem = next((p for error, p in problems.items() if raised(exc, error)), None)
+        if problem is None:
             raise
         if not started:
             await problem().send(send)

@@ -7,8 +7,9 @@ guards close that:
 * `header_timeout_protocol(seconds)`: uvicorn's httptools protocol with a timer from the first
   byte of a request (or from the connection itself) to the end of its headers; when it fires
   the client gets a 408 and the connection is closed.
-* `BodyTimeout`, plain ASGI middleware: each chunk of a request body must arrive within
-  `seconds` of the previous one (and the first within `seconds` of the headers), else 408.
+* `timed(receive, seconds)` (applied by `service.body`): each chunk of a request body must
+  arrive within `seconds` of the previous one (and the first within `seconds` of the headers),
+  else 408.
 """
 
 from __future__ import annotations
@@ -17,10 +18,9 @@ import asyncio
 import json
 from typing import Any
 
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Message, Receive
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
-from service.limits import bodyless, guarded
 from service.problems import MEDIA_TYPE, Problem
 
 
@@ -33,29 +33,24 @@ def body_timeout_problem(seconds: float) -> Problem:
     return Problem.at(408, "Request timeout", "", detail, summary=detail)
 
 
-class BodyTimeout:
-    def __init__(self, app: ASGIApp, seconds: float):
-        self.app, self.seconds = app, seconds
+def timed(receive: Receive, seconds: float) -> Receive:
+    """`receive` raising `BodyTimedOut` when a chunk of the body takes over `seconds` to come
+    (after the body, only a disconnect comes, whenever it comes)."""
+    body_done = False
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or bodyless(scope.get("headers") or ()):
-            await self.app(scope, receive, send)
-            return
-        body_done = False
+    async def timed_receive() -> Message:
+        nonlocal body_done
+        if body_done:
+            return await receive()
+        try:
+            message = await asyncio.wait_for(receive(), seconds)
+        except TimeoutError:
+            raise BodyTimedOut from None
+        if message["type"] != "http.request" or not message.get("more_body", False):
+            body_done = True
+        return message
 
-        async def timed_receive() -> Message:
-            nonlocal body_done
-            if body_done:  # after the body only a disconnect comes, whenever it comes
-                return await receive()
-            try:
-                message = await asyncio.wait_for(receive(), self.seconds)
-            except TimeoutError:
-                raise BodyTimedOut from None
-            if message["type"] != "http.request" or not message.get("more_body", False):
-                body_done = True
-            return message
-
-        await guarded(self.app, scope, timed_receive, send, BodyTimedOut, lambda: body_timeout_problem(self.seconds))
+    return timed_receive
 
 
 def header_timeout_protocol(seconds: float) -> type[HttpToolsProtocol]:
