@@ -97,6 +97,10 @@ def _guard(dep: Dependant) -> Guard | None:
     if any(own) or dep.dependencies or not inspect.iscoroutinefunction(dep.call) or dep.request_param_name is None:
         return None
     name, call = dep.request_param_name, dep.call
+    params = list(inspect.signature(call).parameters.values())
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    if len(params) == 1 and params[0].name == name and params[0].kind in positional:
+        return call  # takes the request alone: called with it as it is
     return lambda request: call(**{name: request})
 
 
@@ -137,8 +141,10 @@ def lean_handler(dependant: Dependant) -> Handler | None:
             await check(request)
         values: dict[str, Any] = {}
         errors: list[Any] = []
-        for p in path:
-            p.read(request.path_params, values, errors)
+        if path:
+            matched = request.path_params
+            for p in path:
+                p.read(matched, values, errors)
         if query:
             received = dict(request.query_params.items())  # the last of repeated ones, as FastAPI reads
             for p in query:

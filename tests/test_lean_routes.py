@@ -161,3 +161,14 @@ def test_only_lean_shapes_get_the_lean_handler(
             invalid = c.get("/items/a?n=0")
             assert invalid.status_code == 422 and invalid.json()["detail"][0]["loc"] == ["query", "n"]
     assert served_lean(served(app, "/items/{item}")) is lean
+
+
+async def keyword_guard(*, request: Request) -> None:
+    request.state.guarded = True
+
+
+def test_a_guard_taking_the_request_by_keyword_only_is_called_so() -> None:
+    app = app_of(lean_endpoint, keyword_guard, flat=True)
+    with TestClient(app) as c:
+        assert c.get("/items/a?n=2").content == b"ax2"
+    assert served_lean(served(app, "/items/{item}"))
