@@ -35,7 +35,7 @@ def incoming_id(scope: Scope) -> str:
                 return text
     # 128 random bits like uuid4().hex, from the process's generator (seeded from the OS, reseeded
     # in a forked worker): an id names a request, it guards nothing, so no system call per request
-    return f"{random.getrandbits(128):032x}"
+    return random.randbytes(16).hex()
 
 
 class RequestId:
