@@ -63,15 +63,25 @@ def extraction(quick: bool, rng) -> dict[str, float]:
     n_obj, n_frames = 10, 10_000
     pairs = n_obj * (n_obj - 1) // 2
     scene = random_scene(n_obj, n_frames, rng)
-    vec_s = float("inf")
-    for _ in range(3):  # best of three: the first call also pays first-use costs (page faults, imports)
-        t0 = time.perf_counter()
-        ctx = relation_arrays(scene, DEFAULT)
-        vec_s = min(vec_s, time.perf_counter() - t0)
+
+    def vectorised() -> tuple[float, dict]:
+        """Best of three. On this shared 2-core machine the same call takes 0.10-0.12 s in one
+        process and 0.18-0.32 s in another (most often in its first calls: imports, page faults
+        on arrays the allocator has not kept yet), so it is timed on both sides of the loop."""
+        best, out = float("inf"), {}
+        for _ in range(3):
+            t0 = time.perf_counter()
+            out = relation_arrays(scene, DEFAULT)
+            best = min(best, time.perf_counter() - t0)
+        return best, out
+
+    vec_before, ctx = vectorised()
     loop_frames = range(100, 100 + (150 if quick else 1000))
     t0 = time.perf_counter()
     loop = loop_relations(scene, loop_frames)
     loop_s = time.perf_counter() - t0
+    vec_after, _ = vectorised()  # again after the loop, which is seconds long: the two sides alike
+    vec_s = min(vec_before, vec_after)
     loop_rate = len(loop_frames) * pairs / loop_s
     n = n_obj
     vec = [
