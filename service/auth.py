@@ -36,6 +36,7 @@ from memories.store.scoped import Grant
 from memories.tokens import ROLES, Token, TokenTable
 from service.problems import Problem
 from service.ratelimit import RateLimiter
+from service.routing import per_route
 from service.state import app_state
 
 ROLE_KEY = "x-role"
@@ -220,14 +221,11 @@ def check_rate(request: Request, caller: Caller) -> None:
 
 
 def route_guard(route: Any) -> tuple[str, tuple[str, ...] | None]:
-    """(the role a route needs, the body media types it declares), worked out once per route and
-    kept on it; anything but an API route (a mount, no route at all) is public and takes no body."""
+    """(the role a route needs, the body media types it declares), worked out once per route;
+    anything but an API route (a mount, no route at all) is public and takes no body."""
     if not isinstance(route, APIRoute):
         return PUBLIC, None
-    kept = route.__dict__.get("_guard")
-    if kept is None:
-        kept = route._guard = (role_of(route), declared_media(route))
-    return kept
+    return per_route(route, "_guard", lambda r: (role_of(r), declared_media(r)))
 
 
 async def authorize(request: Request) -> Caller:

@@ -15,10 +15,13 @@ No path of ours overlaps FastAPI's docs or the mounts, so the order changes noth
 from __future__ import annotations
 
 import inspect
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute, APIRouter
+
+T = TypeVar("T")
 
 #: what `add_api_route` takes beyond the path and the endpoint, each read off the route by name
 _COPIED = tuple(
@@ -60,3 +63,15 @@ def ours_first(app: FastAPI, ours: list[Any]) -> None:
     mounts) as they were."""
     kept = {id(r) for r in ours}
     app.router.routes[:] = [*ours, *(r for r in app.router.routes if id(r) not in kept)]
+
+
+def per_route(route: Any, name: str, build: Callable[[Any], T]) -> T:
+    """`build(route)`, worked out once per route and kept on it as attribute `name` (what a
+    guard needs of a route does not change while the app runs); anything that cannot keep it (no
+    route) is built every time."""
+    kept = getattr(route, "__dict__", None)
+    if kept is None:
+        return build(route)
+    if name not in kept:
+        kept[name] = build(route)
+    return kept[name]  # type: ignore[no-any-return]

@@ -14,6 +14,7 @@ from fastapi import Request
 from fastapi.dependencies.models import Dependant
 
 from service.problems import Problem
+from service.routing import per_route
 
 #: parameters a route reads from `request.query_params` itself, by route path
 READ_BY_HAND = {"/sparql": {"memory"}}
@@ -28,24 +29,18 @@ def declared(dependant: Dependant) -> set[str]:
     return names
 
 
-#: id(route) -> (route, what it accepts): routes compare by value and do not hash, and they
-#: live as long as their app; keeping the route keeps its id from being reused
-_ACCEPTED: dict[int, tuple[Any, frozenset[str] | None]] = {}
-
-
 def accepted_params(route: Any) -> frozenset[str] | None:
     """The query parameters a route accepts (None: it is not checked); worked out once per route,
     not once per request."""
-    kept = _ACCEPTED.get(id(route))
-    if kept is not None and kept[0] is route:
-        return kept[1]
+    return per_route(route, "_accepted_params", _accepted)
+
+
+def _accepted(route: Any) -> frozenset[str] | None:
     dependant = getattr(route, "dependant", None)
     path = getattr(route, "path", "")
-    known = None
-    if dependant is not None and not path.startswith(UNCHECKED_PREFIXES):
-        known = frozenset(declared(dependant) | READ_BY_HAND.get(path, set()))
-    _ACCEPTED[id(route)] = (route, known)
-    return known
+    if dependant is None or path.startswith(UNCHECKED_PREFIXES):
+        return None
+    return frozenset(declared(dependant) | READ_BY_HAND.get(path, set()))
 
 
 async def reject_unknown_params(request: Request) -> None:
