@@ -17,7 +17,7 @@ from service.timeouts import BodyTimedOut, body_timeout_problem, timed
 class BodyGuard:
     def __init__(self, app: ASGIApp, limit: int, json_limit: int | None = None, seconds: float = 30.0):
         self.app, self.limit, self.seconds = app, limit, seconds
-        self.json_limit = limit if json_limit is None else json_limit
+        self.json_limit = limit if json_limit is None else min(limit, json_limit)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or bodyless(scope.get("headers") or ()):

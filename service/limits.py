@@ -64,9 +64,10 @@ def counting(receive: Receive, limit: int) -> Receive:
 
 
 def body_limit(headers: Mapping[bytes, bytes], limit: int, json_limit: int) -> tuple[int, str]:
-    """(the byte limit of a request's body, the setting that sets it): JSON has its own."""
+    """(the byte limit of a request's body, the setting that sets it): JSON has its own
+    (`json_limit`, at most `limit`)."""
     if is_json(headers.get(b"content-type")):
-        return min(limit, json_limit), "ROBOMEMORY_MAX_JSON"
+        return json_limit, "ROBOMEMORY_MAX_JSON"
     return limit, "ROBOMEMORY_MAX_BODY"
 
 

@@ -46,11 +46,15 @@ class KeyedCache:
                 self._items.move_to_end(key)
                 return self._items[key]
         value = build()
+        self.put(key, value)
+        return value
+
+    def put(self, key: Hashable, value: Any) -> None:
         with self._lock:
             self._items[key] = value
+            self._items.move_to_end(key)
             while len(self._items) > self.capacity:
                 self._items.popitem(last=False)
-        return value
 
     def peek(self, key: Hashable) -> Any:
         """The value kept for `key`, or None (nothing is built)."""
@@ -175,7 +179,7 @@ def query_context(
     if kept is None:
         ctx = language.MemoryContext.load(store, memory_id, poses)
         if ctx.head.get("revision") == key[1]:
-            cache.get(key, lambda: (ctx.head, ctx.objects, ctx.actions))
+            cache.put(key, (ctx.head, ctx.objects, ctx.actions))
         return ctx
     head, objects, actions = kept
     return language.MemoryContext(store, memory_id, head, poses, objects, actions)

@@ -217,15 +217,13 @@ class PoseService:
         groups = self._epoch_groups(frame, relative_to, ts)
         refs = [r for chain, sl in groups for info in chain.levels for r in _level_refs(info, ts[sl])]
         buckets = self.cache.get_many(refs, self._fetch)
-        position = np.empty((ts.size, 3))
-        orientation = np.empty((ts.size, 4))
-        stale = np.zeros(ts.size)
-        if len(groups) == 1 and order is None:  # one tree all along: the arrays as computed
-            p, q, s = _evaluate(groups[0][0], ts, mode, buckets)
-            return Trajectory(frame, relative_to, mode, times, np.ascontiguousarray(p), np.ascontiguousarray(q), s)
-        for chain, sl in groups:
-            p, q, s = _evaluate(chain, ts[sl], mode, buckets)
-            position[sl], orientation[sl], stale[sl] = p, q, s
+        if len(groups) == 1:  # one tree all along: the arrays as computed
+            p, q, stale = _evaluate(groups[0][0], ts, mode, buckets)
+            position, orientation = np.ascontiguousarray(p), np.ascontiguousarray(q)
+        else:
+            position, orientation, stale = np.empty((ts.size, 3)), np.empty((ts.size, 4)), np.zeros(ts.size)
+            for chain, sl in groups:
+                position[sl], orientation[sl], stale[sl] = _evaluate(chain, ts[sl], mode, buckets)
         if order is None:
             return Trajectory(frame, relative_to, mode, times, position, orientation, stale)
         out_p, out_q, out_s = (np.empty_like(a) for a in (position, orientation, stale))
