@@ -31,8 +31,10 @@ from memories.importers.maniac_graphml import import_maniac  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from parsers.spatial.derive import esec_from_memory  # noqa: E402
 from parsers.spatial.epsilon import EPSILON_RULES  # noqa: E402
+from parsers.spatial.esec import BLOCK_NAMES  # noqa: E402
 from parsers.spatial.evaluation import cross_validate, kfold_splits, loo_splits, prediction_shares  # noqa: E402
 from parsers.spatial.prediction import predict  # noqa: E402
+from parsers.spatial.protocol import paper_protocol, protocol_splits  # noqa: E402
 from parsers.spatial.recognition import ESECModel, cluster_accuracy  # noqa: E402
 from parsers.spatial.scenes import ACTIONS, Recording, generate  # noqa: E402
 from parsers.spatial.similarity import similarity_matrix  # noqa: E402
@@ -342,13 +344,63 @@ def maniac(quick: bool) -> dict[str, float]:
     sec_cv = cross_validate(sec, labels, folds, cluster=False).summary()
     out["maniac_sec_cv_accuracy"] = sec_cv["accuracy"]
     out["maniac_sec_cv_accuracy_std"] = sec_cv["accuracy_std"]
-    shares = prediction_shares(
-        lambda: ESECModel(epsilon_rule="min"), chains, labels, sim, kfold_splits(labels, 5, 1), 2 if quick else None
-    )
-    out["maniac_prediction_pct"] = shares["time_pct"]
-    out["maniac_prediction_col_pct"] = shares["column_pct"]
-    out["maniac_prediction_chains"] = shares["chains"]
+    out.update(paper_figures(labels, sim, sec, quick))
+    for name, blocks, matrix in (("", BLOCK_NAMES, sim), ("sec_", ("touching",), sec)):
+        shares = prediction_shares(
+            lambda blocks=blocks: ESECModel(blocks=blocks, epsilon_rule="min"),
+            chains,
+            labels,
+            matrix,
+            kfold_splits(labels, 5, 1),
+            2 if quick else None,
+        )
+        if not name:
+            out["maniac_prediction_pct"] = shares["time_pct"]
+            out["maniac_prediction_col_pct"] = shares["column_pct"]
+            out["maniac_prediction_chains"] = shares["chains"]
+        for key in ("t0_share", "never_share", "settled_mean_pct", "settled_median_pct", "settled_after_t0_mean_pct"):
+            out[f"{name}prediction_{key}"] = shares[key]
     return out
+
+
+def paper_figures(labels: list[str], sim: np.ndarray, sec: np.ndarray, quick: bool) -> dict[str, float]:
+    """Seed 000's protocol beside ours (`parsers.spatial.protocol`): ESEC and SEC on the same
+    stratified halves (the training split names no actors, so the splits cannot be
+    actor-disjoint), ε by the paper's `min` rule on the training half, the held-out half
+    clustered whole in random orders; the chance rows; our `cv` rule on the same splits; and
+    the paper's literal in-sample run (all 80 clustered, ε from all 80)."""
+    splits = protocol_splits(labels, folds=2, repeats=3 if quick else 10)
+    orders = 3 if quick else 10
+    sims = {"esec": sim, "sec": sec}
+    paper = paper_protocol(sims, labels, splits, orders=orders, epsilon_rule="min").summary()
+    ours = paper_protocol(sims, labels, splits, orders=orders, epsilon_rule="cv").summary()
+    every = [(np.arange(len(labels)), np.arange(len(labels)))]
+    insample = paper_protocol(sims, labels, every, orders=orders, epsilon_rule="min").summary()
+    for name, figures in (("paper", paper), ("ours", ours), ("insample", insample)):
+        for kind in ("esec", "sec"):
+            print(
+                f"{name:>8} {kind}: purity {figures[kind]['purity']:.3f} ± {figures[kind]['purity_std']:.3f}"
+                f"  shuffled {figures[kind]['shuffled']:.3f}  clusters/class {figures[kind]['clusters_per_class']:.2f}"
+                f"  epsilon {figures[kind]['epsilon']:.1f}",
+                file=sys.stderr,
+            )
+    return {
+        "paper_protocol_esec": paper["esec"]["purity"],
+        "paper_protocol_esec_std": paper["esec"]["purity_std"],
+        "paper_protocol_sec": paper["sec"]["purity"],
+        "paper_protocol_sec_std": paper["sec"]["purity_std"],
+        "paper_protocol_epsilon": paper["esec"]["epsilon"],
+        "paper_protocol_sec_epsilon": paper["sec"]["epsilon"],
+        "purity_shuffled": paper["esec"]["shuffled"],
+        "purity_shuffled_sec": paper["sec"]["shuffled"],
+        "purity_majority": paper["majority"]["purity"],
+        "cv_protocol_esec": ours["esec"]["purity"],
+        "cv_protocol_sec": ours["sec"]["purity"],
+        "cv_purity_shuffled": ours["esec"]["shuffled"],
+        "insample_protocol_esec": insample["esec"]["purity"],
+        "insample_protocol_sec": insample["sec"]["purity"],
+        "paper_protocol_actor_disjoint": 0.0,
+    }
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ import numpy as np
 from sklearn.model_selection import LeaveOneOut, RepeatedStratifiedKFold
 
 from parsers.spatial.epsilon import EPSILON_RULES, online_clusters, purity
-from parsers.spatial.prediction import PrefixCache, column_share, predict
+from parsers.spatial.prediction import PrefixCache, column_share, predict, settled_column
 
 Split = tuple[np.ndarray, np.ndarray]
 
@@ -111,9 +111,12 @@ def prediction_shares(
 ) -> dict[str, float]:
     """Mean share of the chain (time and columns) after which the true class is the single
     top-ranked one and stays so, over held-out chains of the splits (at most `per_class` of
-    each class, for quick runs)."""
+    each class, for quick runs). A chain that never settles counts 100 % in those means, and
+    one settled from its first column (the initial configuration alone) 0 %, so the mean
+    mixes three things; `settled_summary` of the returned `times` and `settled` keeps them apart."""
     y = np.asarray(labels, dtype=object)
     times, cols, correct = [], [], []
+    first: list[int | None] = []
     taken: Counter[Any] = Counter()
     for train, test in splits:
         chosen = [i for i in test if per_class is None or taken[y[i]] < per_class]
@@ -127,6 +130,7 @@ def prediction_shares(
             taken[y[i]] += 1
             out = predict(model, chains[i], truth=str(y[i]), cache=cache)
             times.append(out["prediction_time"])
+            first.append(settled_column(out["columns"], str(y[i])))
             cols.append(column_share(out["columns"], str(y[i])))
             correct.append(out["label"] == y[i])
     return {
@@ -134,4 +138,24 @@ def prediction_shares(
         "column_pct": 100.0 * float(np.mean(cols)) if cols else float("nan"),
         "final_accuracy": float(np.mean(correct)) if correct else float("nan"),
         "chains": float(len(times)),
+        **settled_summary(times, first),
+    }
+
+
+def settled_summary(times: Sequence[float], first: Sequence[int | None]) -> dict[str, float]:
+    """The prediction paper's average taken apart: the share of chains predicted right at
+    t = 0 (settled from their first column), the share never settled, and the mean and median
+    time share (%) over the chains that do settle (those at t = 0 included, at 0 %)."""
+    settled = [t for t, f in zip(times, first, strict=True) if f is not None]
+    n = max(len(times), 1)
+    return {
+        "t0_share": sum(1 for f in first if f == 0) / n if times else float("nan"),
+        "never_share": sum(1 for f in first if f is None) / n if times else float("nan"),
+        "settled_mean_pct": 100.0 * float(np.mean(settled)) if settled else float("nan"),
+        "settled_median_pct": 100.0 * float(np.median(settled)) if settled else float("nan"),
+        "settled_after_t0_mean_pct": (
+            100.0 * float(np.mean([t for t, f in zip(times, first, strict=True) if f not in (None, 0)]))
+            if any(f not in (None, 0) for f in first)
+            else float("nan")
+        ),
     }
