@@ -14,7 +14,7 @@ PLOTLY := $(PLOTLY_DIR)/dist/manifest.json
 install: system-deps $(STAMP) $(PLOTLY)
 
 # Debian packages the project needs: Chromium (browser tests), libusb (open3d imports it),
-# a Java runtime (HermiT/Pellet reasoners), wrk (bench/http.py's load generator), and Node.js
+# a Java runtime (HermiT/Pellet reasoners), wrk (bench/http_routes.py's load generator), and Node.js
 # with npm where there is none (they build the pages' Plotly bundle). Installed only when missing.
 system-deps:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \

@@ -1,15 +1,16 @@
 """HTTP benchmark: robomemory's routes against a bare FastAPI route with the identical answer.
 
-    .venv/bin/python bench/http.py [--quick] [--seconds S] [--connections C] [--profile DIR]
+    .venv/bin/python bench/http_routes.py [--quick] [--seconds S] [--connections C] [--profile DIR]
 
 In one run, on one machine, under the same uvicorn (one process, loopback, no access log):
 
 * **the service** (`service.app:create_app` on a temporary SQLite store holding one synthetic
   memory: a 5-level frame chain at 100 Hz, 2,000 force events, 400 actions of which 100 are
   put-downs), and
-* **a bare app** (`bench/http.py` itself, `bare_app`), twice: one FastAPI route per measured
-  request, returning the very body the service answered (fetched from it first), encoded the way
-  a plain FastAPI route encodes a dict; once as coroutines (`bare`: the framework's floor,
+* **a bare app** (`bench/http_routes.py` itself, `bare_app`), twice: one FastAPI route per
+  measured request, sending the very bytes the service sent (fetched from it first, with its
+  media type), encoded once when the app starts as the service's answer cache keeps them, so the
+  bare route does no validation or encoding the service skips; once as coroutines (`bare`: the framework's floor,
   nothing but routing, parameters and encoding, the baseline that counts) and once as plain
   functions (`bare_sync`: FastAPI runs them on its thread pool, the form of a route doing
   blocking work).
@@ -46,8 +47,8 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-# run as a script, this file's folder is first on sys.path, where this file would shadow the
-# standard library's `http` (which httpx and uvicorn import): the repository root instead
+# run as a script, this file's folder is first on sys.path: the repository root instead, so
+# `tests.processes` imports (no bench file is named like a standard-library module)
 if sys.path and Path(sys.path[0] or ".").resolve() == ROOT / "bench":
     sys.path[0] = str(ROOT)
 
@@ -129,24 +130,30 @@ def make_store(path: Path, seconds: float) -> None:
 
 # --------------------------------------------------------------------------- the bare app
 def bare_app() -> Any:
-    """One plain FastAPI route per measured request, answering the body the service answered
-    (`BARE_BODIES`: a JSON file of {name: body}); the pose route reads its query string as the
-    service's does, so both parse the same parameters. `BARE_FORM=async`: the routes are
+    """One plain FastAPI route per measured request, sending the bytes the service sent
+    (`BARE_BODIES`: a JSON file of {name: {"media_type", "body"}}, the body as the service's
+    text), encoded once here, as the service's cache holds its answers encoded; the pose route
+    reads its query string as the service's does, so both parse the same parameters. `BARE_FORM=async`: the routes are
     coroutines, FastAPI's fastest form (the framework's floor); `sync`: plain functions, which
     FastAPI runs on its thread pool (the form most routes, and this service's once, take)."""
-    from fastapi import FastAPI
+    from fastapi import FastAPI, Response
 
-    bodies = orjson.loads(Path(os.environ["BARE_BODIES"]).read_bytes())
+    sent = orjson.loads(Path(os.environ["BARE_BODIES"]).read_bytes())
+    raw = {name: (answer["body"].encode(), answer["media_type"]) for name, answer in sent.items()}
     app = FastAPI()
 
-    def pose(memory_id: str, frame: str, at: float, relative_to: str | None = None) -> dict[str, Any]:
-        return bodies["pose"]
+    def answer(name: str) -> Response:
+        body, media_type = raw[name]
+        return Response(content=body, media_type=media_type)
 
-    def events(memory_id: str, limit: int = 100) -> dict[str, Any]:
-        return bodies["events"]
+    def pose(memory_id: str, frame: str, at: float, relative_to: str | None = None) -> Response:
+        return answer("pose")
 
-    def query(body: dict[str, Any]) -> dict[str, Any]:
-        return bodies["query"]
+    def events(memory_id: str, limit: int = 100) -> Response:
+        return answer("events")
+
+    def query(body: dict[str, Any]) -> Response:
+        return answer("query")
 
     for path, method, handler in (
         ("/memories/{memory_id}/pose", "GET", pose),
@@ -236,7 +243,8 @@ def routes(seconds: float) -> dict[str, tuple[str, str]]:
 
 
 def answers(base: str) -> dict[str, Any]:
-    """The service's answers, checked, to be served by the bare app."""
+    """The service's answers, checked: the bytes it sent (as text) and their media type, for
+    the bare app to send unchanged."""
     with httpx.Client(base_url=base, timeout=60) as http:
         pose = http.get(f"/memories/{MEMORY}/pose", params={"frame": "f04", "at": T0 + 1.234, "relative_to": "map"})
         events = http.get(f"/memories/{MEMORY}/events", params={"limit": 100})
@@ -246,7 +254,10 @@ def answers(base: str) -> dict[str, Any]:
             raise RuntimeError(f"{name}: {r.status_code} {r.text[:300]}")
     if len(events.json()["items"]) != 100 or len(query.json()["rows"]) < 50:
         raise RuntimeError("the memory lacks events or put-downs")
-    return {"pose": pose.json(), "events": events.json(), "query": query.json()}
+    return {
+        name: {"body": r.content.decode(), "media_type": r.headers.get("content-type", "application/json")}
+        for name, r in (("pose", pose), ("events", events), ("query", query))
+    }
 
 
 # --------------------------------------------------------------------------- profile
@@ -305,7 +316,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.quick:
         args.seconds, args.memory_seconds, args.rounds = 3.0, 120.0, 1
     if shutil.which("wrk") is None:
-        sys.exit("bench/http.py needs wrk (Debian's package; `make install` installs it)")
+        sys.exit("bench/http_routes.py needs wrk (Debian's package; `make install` installs it)")
     started = time.perf_counter()
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="rm-http-") as tmp:
@@ -322,7 +333,7 @@ def main(argv: list[str] | None = None) -> None:
             (work / "bodies.json").write_bytes(orjson.dumps(answers(base)))
             for form in BARE_FORMS:
                 env = {"BARE_BODIES": str(work / "bodies.json"), "BARE_FORM": form}
-                bares[form] = start(["bench.http:bare_app", "--factory"], env, work / f"bare-{form}.log")
+                bares[form] = start(["bench.http_routes:bare_app", "--factory"], env, work / f"bare-{form}.log")
             apps = {"svc": base, **{form: url for form, (_, url) in bares.items()}}
             table = {k: v for k, v in routes(args.memory_seconds).items() if k in args.routes.split(",")}
             for path, script in table.values():  # warm every app (buckets decoded, code paths hot)
