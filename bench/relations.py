@@ -7,6 +7,18 @@
 * `real_disagreement`: share of (frame, evaluated pair, relation) entries where the network and
   the rules disagree on real memories — the MANIAC training split (key-frame centroids: the
   boundary points collapse to one point) and the bundled samples (boxes).
+* `contact_disagreement` (MANIAC; `samples_contact_disagreement` the bundled samples): the
+  share where the two disagree on Contact alone, which the average over the eight relations
+  hides; `directional_disagreement` the six directional relations. Neither has ground truth.
+* `learned_inference_accuracy` / `rule_inference_accuracy` (and `_f1`): the complex relations
+  inferred from the network's fundamental relations (`grounding=learned`, the
+  `learned_inference` calculus) and from the rule's, on the same noisy observations of held-out
+  generated scenes of six objects, against those inferred from the clean boxes; with the
+  shares of pairs the inference block found contradictory (`*_contradiction_rate`) or related
+  both ways through a cycle (`*_cycle_rate`), and Contact's own accuracy.
+* `logic_loss_accuracy_150` / `plain_loss_accuracy_150`: held-out accuracy of the network
+  trained on 150 labelled pairs per relation group (600) with the logic-rule loss and with
+  plain supervision (mean and std over seeds; 2 seeds with --quick, 5 without).
 * `complex_per_s`: (frame, object triple) evaluations of the inference block (closure,
   complex relations, Between) per second; `ratio_vs_loop` against the per-triple Python loop of
   `tests/logic_reference.py` on the same frames.
@@ -30,9 +42,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from memories.validation import parse_memory  # noqa: E402
 from parsers.spatial.derive import relations_context  # noqa: E402
 from parsers.spatial.directional import CODES  # noqa: E402
+from parsers.spatial.grounded_inference import inference_accuracy, loss_comparison, scene_groundings  # noqa: E402
 from parsers.spatial.inference import between, infer  # noqa: E402
 from parsers.spatial.learned import shipped_model  # noqa: E402
-from parsers.spatial.relation_pairs import accuracy, generate_pairs  # noqa: E402
+from parsers.spatial.relation_pairs import accuracy, generate_pairs, generate_scenes  # noqa: E402
 from tests.logic_reference import infer_frame  # noqa: E402
 from tests.maniac import demo_dirs, memory_doc  # noqa: E402
 
@@ -86,9 +99,44 @@ def real(quick: bool) -> dict[str, float]:
                 file=sys.stderr,
             )
             out[f"{name}_disagreement"] = float(rates.mean())
+            prefix = "" if name == "maniac" else f"{name}_"
+            out[f"{prefix}contact_disagreement"] = float(rates[CODES.index("T")])
+            out[f"{prefix}directional_disagreement"] = float(rates[: CODES.index("T")].mean())
     n = maniac[0] + samples[0]
     out["real_disagreement"] = float((maniac[1] + samples[1]).sum() / (len(CODES) * max(n, 1)))
     return out
+
+
+def grounded(quick: bool) -> dict[str, float]:
+    """Seed 003's claims (`parsers.spatial.grounded_inference`): complex relations inferred from
+    the network's fundamental relations (`grounding=learned`) and from the rule's, both on the
+    same noisy observations of held-out generated scenes, against those inferred from the clean
+    boxes; and the logic-rule loss against plain supervision at 150 labelled pairs per relation
+    group (the paper's training size), same seeds and data, scored on held-out pairs."""
+    scenes = generate_scenes(200 if quick else 1000, 6, HELD_OUT_SEED)
+    scored = inference_accuracy(scene_groundings(scenes, shipped_model()))
+    for name, row in scored.items():
+        print(f"{name:>8} grounding: " + " ".join(f"{k}={v:.4f}" for k, v in row.items()), file=sys.stderr)
+    losses = loss_comparison(150, seeds=(0, 1) if quick else (0, 1, 2, 3, 4))
+    print(f"loss comparison ({losses['pairs']} labelled pairs): {losses}", file=sys.stderr)
+    learned, rule = scored["learned"], scored["rule"]
+    return {
+        "learned_inference_accuracy": learned["inference_accuracy"],
+        "rule_inference_accuracy": rule["inference_accuracy"],
+        "learned_inference_f1": learned["inference_f1"],
+        "rule_inference_f1": rule["inference_f1"],
+        "learned_contact_accuracy": learned["contact_accuracy"],
+        "learned_contradiction_rate": learned["contradiction_rate"],
+        "learned_cycle_rate": learned["cycle_rate"],
+        "rule_contradiction_rate": rule["contradiction_rate"],
+        "rule_cycle_rate": rule["cycle_rate"],
+        "logic_loss_accuracy_150": losses["logic"],
+        "logic_loss_accuracy_150_std": losses["logic_std"],
+        "plain_loss_accuracy_150": losses["plain"],
+        "plain_loss_accuracy_150_std": losses["plain_std"],
+        "logic_loss_contact_150": losses["logic_contact"],
+        "plain_loss_contact_150": losses["plain_contact"],
+    }
 
 
 def random_fundamental(rng: np.random.Generator, frames: int, n: int) -> dict[str, np.ndarray]:
@@ -129,13 +177,13 @@ def main() -> None:
     t0 = time.perf_counter()
     figures = generated(args.quick)
     figures.update(real(args.quick))
+    figures.update(grounded(args.quick))
     figures.update(speed(args.quick))
     figures["total_s"] = time.perf_counter() - t0
     for k, v in figures.items():
         print(f"{k:>22}: {v:.4g}", file=sys.stderr)
-    keys = ("rule_accuracy", "learned_accuracy", "real_disagreement", "complex_per_s", "ratio_vs_loop")
     sys.stderr.flush()
-    print(" ".join(f"{k}={figures[k]:.4g}" for k in keys), flush=True)
+    print(" ".join(f"{k}={v:.4g}" for k, v in figures.items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -136,3 +136,20 @@ def test_learned_grounding_on_request(client):
     summary = client.get("/memories/head-view/relations/summary").json()
     row = next(c for c in summary["calculi"] if c["name"] == "learned")
     assert row["derive"] is False and all(r["intervals"] is None for r in row["relations"])  # not stored
+
+
+def test_learned_grounding_feeds_inference_on_request(client):
+    """grounding=learned: the inference block over the network's fundamental relations,
+    computed on request. Its On is the network's Above with its Contact (here the network,
+    unlike the rule, does not call the cup resting on the table above it, so the two paths
+    differ: bench/relations.py scores them against each other)."""
+    pairs = {}
+    for rel in ("learned_inference.Left", "learned.Left", "learned_inference.On", "learned.Above", "learned.Contact"):
+        pairs[rel] = {r[:2] for r in intervals(client, relation=rel)}
+    assert pairs["learned_inference.Left"] == pairs["learned.Left"] == {("plate", "cup")}
+    contact = pairs["learned.Contact"] | {(b, a) for a, b in pairs["learned.Contact"]}
+    assert pairs["learned_inference.On"] == pairs["learned.Above"] & contact
+    assert ("cup", "table") in {r[:2] for r in intervals(client, relation="inference.On")}
+    summary = client.get("/memories/head-view/relations/summary").json()
+    row = next(c for c in summary["calculi"] if c["name"] == "learned_inference")
+    assert row["derive"] is False and all(r["intervals"] is None for r in row["relations"])  # not stored

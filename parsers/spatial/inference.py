@@ -25,6 +25,7 @@ Pure numpy on (F, N, N) boolean masks of the fundamental relations (`directional
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from itertools import product
 
 import numpy as np
@@ -109,6 +110,33 @@ def infer(fund: Holds) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     return out, dropped
 
 
+def consistency(fund: Holds) -> dict[str, int]:
+    """What the inference block has to drop from a grounding, counted over (frame, unordered
+    pair): `direct` pairs related both ways on an axis by the grounding itself (λ(a, b) and
+    λ(b, a), or λ(a, b) and λ̄(a, b)); `cycle` pairs related both ways only after the
+    transitive closure (a < b < … < a); `contact` pairs given both Contact and Non-contact (or
+    neither); `pairs` the evaluated pairs per axis, the denominator. The rule grounding is an
+    interval order, so its counts are zero; a learned grounding's need not be."""
+    evaluated = fund["T"] | fund["NT"] | transpose(fund["T"] | fund["NT"])
+    n = evaluated.shape[-1]
+    upper = np.triu(np.ones((n, n), bool), 1)[None]
+    direct = cycle = 0
+    for pos, neg in AXIS_PAIRS:
+        order = fund[pos] | transpose(fund[neg])
+        both_direct = order & transpose(order)
+        closed = closure(order)
+        both_closed = closed & transpose(closed)
+        direct += int(np.count_nonzero(both_direct & upper))
+        cycle += int(np.count_nonzero(both_closed & ~both_direct & upper))
+    contact = np.count_nonzero((fund["T"] == fund["NT"]) & evaluated & ~np.eye(n, dtype=bool)[None])
+    return {
+        "direct": direct,
+        "cycle": cycle,
+        "contact": int(contact),
+        "pairs": int(np.count_nonzero(evaluated & upper)),
+    }
+
+
 def between(inferred: Holds) -> np.ndarray:
     """Between[f, k, i, j]: k lies between i and j along some axis, λ(i, k) ∧ λ(k, j)."""
     shape = inferred["L"].shape
@@ -132,10 +160,26 @@ TOUCHING_COMPLEX = tuple(
 PAIRWISE_SYMBOLS = CLOSED + TOUCHING_COMPLEX + COMPLEX
 
 
-def inference_relations(ctx: Context) -> Holds:
-    inferred, dropped = infer(ctx["holds"]["fundamental"])
-    ctx["inferred"], ctx["contradictions"] = inferred, dropped
-    return {s.code: inferred[s.code] for s in PAIRWISE_SYMBOLS}
+#: grounding -> the calculus whose fundamental relations the inference block reads
+GROUNDINGS = {"rule": "fundamental", "learned": "learned"}
+
+
+def grounded_inference(grounding: str) -> Callable[[Context], Holds]:
+    """The inference block over one grounding's fundamental relations (`GROUNDINGS`); the
+    closed relations and contradiction counts go to `ctx["inferred"]` / `ctx["contradictions"]`
+    for the rule grounding, `ctx["inferred_learned"]` / … for the learned one."""
+    source = GROUNDINGS[grounding]
+    suffix = "" if grounding == "rule" else f"_{grounding}"
+
+    def compute(ctx: Context) -> Holds:
+        inferred, dropped = infer(ctx["holds"][source])
+        ctx[f"inferred{suffix}"], ctx[f"contradictions{suffix}"] = inferred, dropped
+        return {s.code: inferred[s.code] for s in PAIRWISE_SYMBOLS}
+
+    return compute
+
+
+inference_relations = grounded_inference("rule")
 
 
 def multiobject_relations(ctx: Context) -> Holds:
@@ -149,6 +193,15 @@ INFERENCE = Calculus(
     inference_relations,
     needs=("fundamental",),
     doc="neural-logic inference block: closed directional relations, coincidental and directional complex relations",
+)
+LEARNED_INFERENCE = Calculus(
+    "learned_inference",
+    2,
+    PAIRWISE_SYMBOLS,
+    grounded_inference("learned"),
+    needs=("learned",),
+    doc="the inference block over the neural-logic network's fundamental relations (grounding=learned)",
+    derive=False,
 )
 MULTIOBJECT = Calculus(
     "multiobject",

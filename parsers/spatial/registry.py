@@ -149,5 +149,6 @@ register(directional.FUNDAMENTAL)
 register(learned.LEARNED)
 register(inference.INFERENCE)
 register(inference.MULTIOBJECT)
+register(inference.LEARNED_INFERENCE)
 
 DEFAULT_CALCULI = ("touching", "static", "dynamic")

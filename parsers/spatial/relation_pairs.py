@@ -127,3 +127,34 @@ def accuracy(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     acc = {c: float(np.mean(predicted[:, k] == truth[:, k])) for k, c in enumerate(CODES)}
     acc["mean"] = float(np.mean(list(acc.values())))
     return acc
+
+
+@dataclass(frozen=True)
+class SceneSet:
+    """Generated scenes of several objects (one scene a frame) for judging the inference block:
+    clean boxes (the truth), and the observed boundary points both groundings see."""
+
+    lo: np.ndarray  # (F, N, 3) clean boxes
+    hi: np.ndarray
+    points: np.ndarray  # (F, N, 8, 3) observed boundary points
+
+
+def generate_scenes(frames: int, objects: int, seed: int, noise: float = 0.002, cloud_points: int = 300) -> SceneSet:
+    """`frames` scenes of `objects` boxes sized like `generate_pairs`' objects, each placed
+    against a random earlier one (gap on each axis drawn around the relation's boundary, as
+    for the pairs), so that many pairs sit near a decision boundary and the transitive
+    relations between objects that are not neighbours matter."""
+    rng = np.random.default_rng(seed)
+    size = object_sizes(rng, frames * objects).reshape(frames, objects, 3)
+    centre = np.zeros((frames, objects, 3))
+    for k in range(1, objects):
+        anchor = rng.integers(0, k, frames)
+        a_size, a_centre = size[np.arange(frames), anchor], centre[np.arange(frames), anchor]
+        half = (a_size + size[:, k]) / 2.0
+        mode = rng.choice(3, (frames, 3), p=[0.35, 0.35, 0.3])
+        gap = rng.normal(0.0, 0.04, (frames, 3))
+        overlap = rng.uniform(-1.0, 1.0, (frames, 3)) * np.abs(a_size - size[:, k]) / 2.0
+        centre[:, k] = a_centre + np.where(mode == 0, half + gap, np.where(mode == 1, -(half + gap), overlap))
+    lo, hi = centre - size / 2, centre + size / 2
+    flat = observed_boundary(rng, lo.reshape(-1, 3), hi.reshape(-1, 3), cloud_points, noise)
+    return SceneSet(lo, hi, flat.reshape(frames, objects, 8, 3))
