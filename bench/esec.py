@@ -158,6 +158,37 @@ def recognition(quick: bool) -> dict[str, float]:
     return out
 
 
+def denoise(quick: bool) -> dict[str, float]:
+    """The grammar's denoising (`parsers.spatial.flicker`): every row and block of generated
+    demonstrations (the clean sequences), flicker injected at 1 % of frames in runs of 1-6
+    frames (half of them by an illegal transition where the block has one), cleaned with no
+    cleaning, flicker merging only, and merging plus the grammar (k = 3 frames at 30 fps)."""
+    from parsers.spatial.derive import relations_context
+    from parsers.spatial.flicker import CLEANERS, denoising
+
+    sequences = []
+    for a in ACTIONS:
+        for k in range(1 if quick else 4):
+            ctx = relations_context(generate(a, 9000 + k).memory(), calculi=("touching", "static", "dynamic"))
+            if ctx is None:
+                continue
+            n = ctx["touching"].shape[1]
+            for i in range(n):
+                for j in range(n):
+                    for blk in ("touching", "static", "dynamic") if i != j else ():
+                        if np.any(ctx[blk][:, i, j] != 0):
+                            sequences.append((blk, ctx[blk][:, i, j]))
+    out: dict[str, float] = {"denoise_sequences": float(len(sequences))}
+    for blk in ("static", "dynamic", None):
+        part = [x for x in sequences if blk is None or x[0] == blk]
+        figures = denoising(part, k=3, rate=0.01, max_run=6)
+        tag = "" if blk is None else f"{blk}_"
+        for how in CLEANERS:
+            out[f"denoise_{tag}frames_{how}"] = figures[how]["frame_accuracy"]
+            out[f"denoise_{tag}exact_{how}"] = figures[how]["exact_runs"]
+    return out
+
+
 # ------------------------------------------------------------------ ESEC at scale
 def reference_lcs(a, b) -> float:
     """The `lcs` similarity as implemented before it was made fast (the baseline of
@@ -369,7 +400,7 @@ def paper_figures(labels: list[str], sim: np.ndarray, sec: np.ndarray, quick: bo
     actor-disjoint), ε by the paper's `min` rule on the training half, the held-out half
     clustered whole in random orders; the chance rows; our `cv` rule on the same splits; and
     the paper's literal in-sample run (all 80 clustered, ε from all 80)."""
-    splits = protocol_splits(labels, folds=2, repeats=3 if quick else 10)
+    splits = protocol_splits(labels, folds=2, repeats=2 if quick else 10)
     orders = 3 if quick else 10
     sims = {"esec": sim, "sec": sec}
     paper = paper_protocol(sims, labels, splits, orders=orders, epsilon_rule="min").summary()
@@ -411,6 +442,7 @@ def main() -> None:
     t0 = time.perf_counter()
     figures = extraction(args.quick, rng)
     figures.update(recognition(args.quick))
+    figures.update(denoise(args.quick))
     figures.update(at_scale(args.quick))
     figures.update(maniac(args.quick))
     figures["total_s"] = time.perf_counter() - t0

@@ -21,12 +21,30 @@ def _pairs(a: tuple[str, ...], b: tuple[str, ...]) -> set[tuple[str, str]]:
     return {(x, y) for x in a for y in b} | {(y, x) for x in a for y in b}
 
 
-#: illegal direct transitions per block (symbols); everything else is legal
+#: lying inside (In) is left upwards, through the top (To, Ab), or sideways out of an open
+#: container (Ar); what contains (Sa) is left the same ways seen from the other object
+_INSIDE_EXITS_BLOCKED = {("In", x) for x in ("Be", "Bo", "Sa")} | {(x, "In") for x in ("Be", "Bo", "Sa")}
+_SURROUND_EXITS_BLOCKED = {("Sa", x) for x in ("Ab", "To")} | {(x, "Sa") for x in ("Ab", "To")}
+#: a contact begins from objects getting close and ends with them moving apart: moving
+#: together or halting together (in contact) never turns straight into getting close, and
+#: moving apart never straight into contact
+_CONTACT_ORDER = {("MT", "GC"), ("HT", "GC"), ("MA", "MT"), ("MA", "HT")}
+
+#: illegal direct transitions per block (symbols); everything else is legal. The grammar is
+#: one per block and holds for every row of a chain (hand-main, main-primary, main-secondary,
+#: secondary-primary, main-holder): which object plays which role does not change what a
+#: relation can turn into between two frames. Touching has none: any of absent, not touching
+#: and touching can follow any other (an object appears touching, or is occluded while touching).
 ILLEGAL: dict[str, set[tuple[str, str]]] = {
     "touching": set(),
-    "static": _pairs(_VERTICAL_UP, _VERTICAL_DOWN) | {("In", "Sa"), ("Sa", "In")},
-    "dynamic": set(),
+    "static": _pairs(_VERTICAL_UP, _VERTICAL_DOWN) | _INSIDE_EXITS_BLOCKED | _SURROUND_EXITS_BLOCKED,
+    "dynamic": _CONTACT_ORDER,
 }
+
+
+def legal(block: str, a: str, b: str) -> bool:
+    """Whether relation `a` may be followed directly by `b` in `block` (any row)."""
+    return (a, b) not in ILLEGAL[block]
 
 
 def rle(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
