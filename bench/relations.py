@@ -17,8 +17,9 @@
   shares of pairs the inference block found contradictory (`*_contradiction_rate`) or related
   both ways through a cycle (`*_cycle_rate`), and Contact's own accuracy.
 * `logic_loss_accuracy_150` / `plain_loss_accuracy_150`: held-out accuracy of the network
-  trained on 150 labelled pairs per relation group (600) with the logic-rule loss and with
-  plain supervision (mean and std over seeds; 2 seeds with --quick, 5 without).
+  trained on 150 labelled pairs per relation (1,200: for each relation 150 pairs in which it
+  holds, as the paper selects its training set) with the logic-rule loss and with plain
+  supervision (mean and std over seeds; 1 seed with --quick, 5 without).
 * `complex_per_s`: (frame, object triple) evaluations of the inference block (closure,
   complex relations, Between) per second; `ratio_vs_loop` against the per-triple Python loop of
   `tests/logic_reference.py` on the same frames.
@@ -112,12 +113,12 @@ def grounded(quick: bool) -> dict[str, float]:
     the network's fundamental relations (`grounding=learned`) and from the rule's, both on the
     same noisy observations of held-out generated scenes, against those inferred from the clean
     boxes; and the logic-rule loss against plain supervision at 150 labelled pairs per relation
-    group (the paper's training size), same seeds and data, scored on held-out pairs."""
+    (the paper's training set: 8 x 150), same seeds and data, scored on held-out pairs."""
     scenes = generate_scenes(200 if quick else 1000, 6, HELD_OUT_SEED)
     scored = inference_accuracy(scene_groundings(scenes, shipped_model()))
     for name, row in scored.items():
         print(f"{name:>8} grounding: " + " ".join(f"{k}={v:.4f}" for k, v in row.items()), file=sys.stderr)
-    losses = loss_comparison(150, seeds=(0, 1) if quick else (0, 1, 2, 3, 4))
+    losses = loss_comparison(150, seeds=(0,) if quick else (0, 1, 2, 3, 4))
     print(f"loss comparison ({losses['pairs']} labelled pairs): {losses}", file=sys.stderr)
     learned, rule = scored["learned"], scored["rule"]
     return {

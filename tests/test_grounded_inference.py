@@ -10,6 +10,7 @@ from parsers.spatial.grounded_inference import (
     f1_score,
     inference_accuracy,
     loss_comparison,
+    per_relation_sample,
     rule_grounding,
     scene_groundings,
 )
@@ -56,6 +57,13 @@ def test_inference_accuracy_of_the_truth_against_itself_and_of_the_observations(
     assert scored["rule"]["contradiction_rate"] == scored["rule"]["cycle_rate"] == 0.0
 
 
+def test_per_relation_sample_holds_each_relation_in_its_group():
+    sample = per_relation_sample(30, 5)
+    assert len(sample) == 240
+    for k in range(len(CODES)):
+        assert sample.truth[30 * k : 30 * (k + 1), k].all()
+
+
 def test_f1_of_positives():
     t = np.array([True, True, False, False])
     assert f1_score(t, t) == 1.0
@@ -65,7 +73,7 @@ def test_f1_of_positives():
 
 def test_logic_and_plain_losses_train_different_networks_on_the_same_data():
     out = loss_comparison(per_group=25, seeds=(0,), held_out=400, epochs=8)
-    assert out["pairs"] == 100 and out["rule_weight"] > 0
+    assert out["pairs"] == 200 and out["rule_weight"] > 0
     for name in ("logic", "plain"):
         assert 0.6 < out[name] <= 1.0
     assert out["logic"] != out["plain"]

@@ -23,11 +23,28 @@ from parsers.spatial.calculus import Holds
 from parsers.spatial.directional import CODES, fundamental
 from parsers.spatial.grounding_net import NeuralGrounding, pair_features
 from parsers.spatial.inference import PAIRWISE_SYMBOLS, consistency, infer
-from parsers.spatial.relation_pairs import CONTACT, SceneSet, accuracy, generate_pairs
+from parsers.spatial.relation_pairs import CONTACT, PairSet, SceneSet, accuracy, generate_pairs
 from parsers.spatial.touching import aabb_gap
 
-#: relation groups of the paper's training data (150 pairs per group): the three axes, contact
-GROUPS = 4
+#: the paper's training set: its random pairs "divided into eight groups" by relation, 150
+#: pairs selected from each group
+GROUPS = len(CODES)
+
+
+def per_relation_sample(per_group: int, seed: int, pool_factor: int = 8) -> PairSet:
+    """`per_group` pairs in which each relation holds, for each of the eight relations, drawn
+    without repeats from a larger generated pool (the paper's selection of its training set)."""
+    pool = generate_pairs(per_group * GROUPS * pool_factor, seed)
+    rng = np.random.default_rng(seed)
+    taken = np.zeros(len(pool), bool)
+    chosen = []
+    for k in range(GROUPS):
+        free = np.flatnonzero(pool.truth[:, k] & ~taken)
+        pick = rng.choice(free, size=min(per_group, free.size), replace=False)
+        taken[pick] = True
+        chosen.append(pick)
+    idx = np.concatenate(chosen)
+    return PairSet(pool.points_a[idx], pool.points_b[idx], pool.truth[idx], pool.rule[idx])
 
 
 def rule_grounding(lo: np.ndarray, hi: np.ndarray) -> Holds:
@@ -103,14 +120,15 @@ def inference_accuracy(groundings: dict[str, Holds]) -> dict[str, dict[str, floa
 def loss_comparison(
     per_group: int = 150, seeds: tuple[int, ...] = (0, 1, 2), held_out: int = 3000, epochs: int = 150
 ) -> dict[str, Any]:
-    """Held-out mean per-relation accuracy of the network trained on `per_group` × 4 labelled
-    pairs with the logic-rule loss (the shipped rule weight) and with plain supervision, per
-    seed (training pairs and initial weights both seeded; the two losses see the same ones)."""
+    """Held-out mean per-relation accuracy of the network trained on `per_group` labelled pairs
+    per relation (`per_relation_sample`, 8 × `per_group` pairs) with the logic-rule loss (the
+    shipped rule weight) and with plain supervision, per seed (training pairs and initial
+    weights both seeded; the two losses see the same ones)."""
     test = generate_pairs(held_out, 2_000_003)
     rule_weight = NeuralGrounding().rule_weight
     runs: dict[str, list[float]] = {"logic": [], "plain": [], "logic_contact": [], "plain_contact": []}
     for seed in seeds:
-        train = generate_pairs(per_group * GROUPS, 3_000_000 + seed)
+        train = per_relation_sample(per_group, 3_000_000 + seed)
         for name, weight in (("logic", rule_weight), ("plain", 0.0)):
             model = NeuralGrounding(epochs=epochs, rule_weight=weight, seed=seed, batch_size=64)
             model.fit(train.features, train.truth)
@@ -118,7 +136,7 @@ def loss_comparison(
             runs[name].append(acc["mean"])
             runs[f"{name}_contact"].append(acc["T"])
     return {
-        "pairs": per_group * GROUPS,
+        "pairs": len(train),
         "rule_weight": rule_weight,
         **{k: float(np.mean(v)) for k, v in runs.items()},
         **{f"{k}_std": float(np.std(v)) for k, v in runs.items() if not k.endswith("contact")},
