@@ -2,6 +2,7 @@
 synthetic scenes and on the real MANIAC training split (../shared/data/maniac/training).
 
     .venv/bin/python bench/esec.py [--quick]
+    .venv/bin/python bench/esec.py --held-out DIR   # seed 000's protocol on a held-out split
 
 Last line: key=value figures (accuracy, sec_accuracy, prediction_pct, pairs_per_s, ratio_vs_loop,
 maniac_cv_accuracy, maniac_cv_purity, maniac_prediction_pct…).
@@ -319,10 +320,11 @@ def at_scale(quick: bool) -> dict[str, float]:
 MANIAC = Path(__file__).resolve().parents[2] / "shared" / "data" / "maniac" / "training"
 
 
-def maniac_chains() -> tuple[list[dict], list[str]]:
-    """The whole-demonstration ESEC and the folder label of every training graph."""
+def maniac_chains(root: Path = MANIAC) -> tuple[list[dict], list[str]]:
+    """The whole-demonstration ESEC and the folder label of every graph under `root`
+    (`<ACTION>_SECs/<Demo>/GraphML.xml`; the training split by default)."""
     chains, labels = [], []
-    for path in tqdm(sorted(MANIAC.glob("*/*/GraphML.xml")), desc="MANIAC", file=sys.stderr, leave=False):
+    for path in tqdm(sorted(root.glob("*/*/GraphML.xml")), desc="MANIAC", file=sys.stderr, leave=False):
         doc = import_maniac(path.read_bytes(), "/".join(path.parts[-3:]))
         items = esec_from_memory(parse_memory(doc))
         chains.append(items[0]["esec"] if items else {"rows": [], "times": [], "start": 0, "end": 0})
@@ -434,10 +436,42 @@ def paper_figures(labels: list[str], sim: np.ndarray, sec: np.ndarray, quick: bo
     }
 
 
+def held_out(root: Path, orders: int = 10) -> dict[str, float]:
+    """Seed 000's protocol on held-out demonstrations (a MANIAC split under `root`, laid out
+    as the training one): ε by the `min` rule on the training split only, every held-out
+    demonstration clustered in `orders` random orders, ESEC and SEC on the same orders."""
+    train, train_labels = maniac_chains()
+    test, test_labels = maniac_chains(root)
+    if not test:
+        raise SystemExit(f"no <ACTION>_SECs/<Demo>/GraphML.xml under {root}")
+    chains, labels = train + test, train_labels + test_labels
+    split = [(np.arange(len(train)), np.arange(len(train), len(chains)))]
+    sims = {"esec": similarity_matrix(chains), "sec": similarity_matrix(chains, blocks=("touching",))}
+    out: dict[str, float] = {"heldout_demos": float(len(test))}
+    for rule, tag in (("min", "paper"), ("cv", "cv")):
+        figures = paper_protocol(sims, labels, split, orders=orders, epsilon_rule=rule).summary()
+        for kind in ("esec", "sec"):
+            out[f"heldout_{tag}_protocol_{kind}"] = figures[kind]["purity"]
+            out[f"heldout_{tag}_protocol_{kind}_std"] = figures[kind]["purity_std"]
+            out[f"heldout_{tag}_{kind}_shuffled"] = figures[kind]["shuffled"]
+            out[f"heldout_{tag}_{kind}_epsilon"] = figures[kind]["epsilon"]
+        out["heldout_majority"] = figures["majority"]["purity"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--held-out",
+        type=Path,
+        help="a held-out MANIAC split (laid out as training/): only the paper protocol on it, ε from training",
+    )
     args = ap.parse_args()
+    if args.held_out is not None:
+        figures = held_out(args.held_out, orders=3 if args.quick else 10)
+        print(" ".join(f"{k}={v:.4g}" for k, v in figures.items()), flush=True)
+        return
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     figures = extraction(args.quick, rng)
