@@ -35,7 +35,7 @@ from parsers.spatial.epsilon import EPSILON_RULES  # noqa: E402
 from parsers.spatial.esec import BLOCK_NAMES  # noqa: E402
 from parsers.spatial.evaluation import cross_validate, kfold_splits, loo_splits, prediction_shares  # noqa: E402
 from parsers.spatial.prediction import predict  # noqa: E402
-from parsers.spatial.protocol import paper_protocol, protocol_splits  # noqa: E402
+from parsers.spatial.protocol import majority_share, paper_protocol, protocol_splits  # noqa: E402
 from parsers.spatial.recognition import ESECModel, cluster_accuracy  # noqa: E402
 from parsers.spatial.scenes import ACTIONS, Recording, generate  # noqa: E402
 from parsers.spatial.similarity import similarity_matrix  # noqa: E402
@@ -393,6 +393,23 @@ def maniac(quick: bool) -> dict[str, float]:
             out["maniac_prediction_chains"] = shares["chains"]
         for key in ("t0_share", "never_share", "settled_mean_pct", "settled_median_pct", "settled_after_t0_mean_pct"):
             out[f"{name}prediction_{key}"] = shares[key]
+    # chance rows: ESEC models fitted on shuffled training labels; always the majority class
+    chance = prediction_shares(
+        lambda: ESECModel(epsilon_rule="min"),
+        chains,
+        labels,
+        sim,
+        kfold_splits(labels, 5, 1),
+        1 if quick else None,
+        shuffle_seed=0,
+    )
+    out["prediction_shuffled_t0_share"] = chance["t0_share"]
+    out["prediction_shuffled_never_share"] = chance["never_share"]
+    out["prediction_majority_t0_share"] = float(
+        np.mean(
+            [majority_share(np.asarray(labels)[tr], np.asarray(labels)[te]) for tr, te in kfold_splits(labels, 5, 1)]
+        )
+    )
     return out
 
 

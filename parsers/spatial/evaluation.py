@@ -108,13 +108,17 @@ def prediction_shares(
     sim: np.ndarray,
     splits: Sequence[Split],
     per_class: int | None = None,
+    shuffle_seed: int | None = None,
 ) -> dict[str, float]:
     """Mean share of the chain (time and columns) after which the true class is the single
     top-ranked one and stays so, over held-out chains of the splits (at most `per_class` of
     each class, for quick runs). A chain that never settles counts 100 % in those means, and
     one settled from its first column (the initial configuration alone) 0 %, so the mean
-    mixes three things; `settled_summary` of the returned `times` and `settled` keeps them apart."""
+    mixes three things; `settled_summary` (in the returned figures) keeps them apart.
+    `shuffle_seed` gives the chance row: every model is fitted on its training labels
+    permuted (the same exemplars), and scored against the true labels."""
     y = np.asarray(labels, dtype=object)
+    fit_labels = y if shuffle_seed is None else np.random.default_rng(shuffle_seed).permutation(y)
     times, cols, correct = [], [], []
     first: list[int | None] = []
     taken: Counter[Any] = Counter()
@@ -122,7 +126,7 @@ def prediction_shares(
         chosen = [i for i in test if per_class is None or taken[y[i]] < per_class]
         if not chosen:
             continue
-        model = model_factory().fit([chains[i] for i in train], y[train], sim=sim[np.ix_(train, train)])
+        model = model_factory().fit([chains[i] for i in train], fit_labels[train], sim=sim[np.ix_(train, train)])
         cache: PrefixCache = {}
         for i in chosen:
             if per_class is not None and taken[y[i]] >= per_class:
