@@ -32,7 +32,7 @@ from parsers.spatial.evaluation import Split, kfold_splits
 
 
 def protocol_splits(
-    labels: Sequence[Any], groups: Sequence[Any] | None = None, folds: int = 2, repeats: int = 5, seed: int = 0
+    labels: Sequence[Any], *, groups: Sequence[Any] | None = None, folds: int = 2, repeats: int = 5, seed: int = 0
 ) -> list[Split]:
     """Stratified (train, test) splits, repeated; actor-disjoint when `groups` names actors."""
     if groups is None:
