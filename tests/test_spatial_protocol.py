@@ -96,3 +96,23 @@ def test_paper_protocol_on_the_real_training_split():
         assert figures[kind]["purity"] > figures["majority"]["purity"], figures
         assert figures[kind]["purity"] > figures[kind]["shuffled"], figures
         assert 0.0 < figures[kind]["epsilon"] < 100.0
+
+
+def test_prediction_shares_with_their_shuffled_label_chance_row():
+    from parsers.spatial.derive import esec_from_memory
+    from parsers.spatial.evaluation import kfold_splits, prediction_shares
+    from parsers.spatial.recognition import ESECModel
+    from parsers.spatial.scenes import generate
+    from parsers.spatial.similarity import similarity_matrix
+
+    demos = [generate(a, 400 + k) for a in ("cut", "take", "put", "push") for k in range(3)]
+    chains = [esec_from_memory(d.memory())[0]["esec"] for d in demos]
+    labels = [d.label for d in demos]
+    sim = similarity_matrix(chains)
+    splits = kfold_splits(labels, folds=3, repeats=1)
+    real = prediction_shares(lambda: ESECModel(epsilon_rule="min"), chains, labels, sim, splits)
+    chance = prediction_shares(lambda: ESECModel(epsilon_rule="min"), chains, labels, sim, splits, shuffle_seed=3)
+    assert real["chains"] == chance["chains"] == 12
+    assert real["final_accuracy"] > chance["final_accuracy"]
+    assert real["never_share"] < chance["never_share"]
+    assert real["t0_share"] + real["never_share"] <= 1.0
