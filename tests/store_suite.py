@@ -23,7 +23,15 @@ import pytest
 
 from core.model import DERIVED_KINDS, FORMAT, ITEM_KINDS, GeometryTrack, Memory, PoseSegment
 from memories import series
-from memories.store.base import MemoryExists, MemoryFilter, MemoryNotFound, Store, VersionGone
+from memories.store.base import (
+    Access,
+    ConcurrentWrite,
+    MemoryExists,
+    MemoryFilter,
+    MemoryNotFound,
+    Store,
+    VersionGone,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 INF = float("inf")
@@ -258,6 +266,33 @@ def run_killed_writer(url: str, memory_id: str, seed: int, *, replace: bool, aft
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     args = [sys.executable, "-c", KILL_SCRIPT, url, memory_id, str(seed), "1" if replace else "0", str(after)]
     return subprocess.run(args, env=env, cwd=REPO, timeout=60, capture_output=True).returncode
+
+
+class MidWrite:
+    """Runs `action` in another thread in the middle of the next write of this process: once the
+    writer has read the stored header and encodes its first bucket, before it commits. The
+    writer waits up to `wait` seconds for the action (a backend holding its write lock makes the
+    action wait for the commit instead: then it lands after). `landed`: it finished mid-write."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, action: Callable[[], None], wait: float) -> None:
+        self.action, self.wait = action, wait
+        self.worker: threading.Thread | None = None
+        self.landed = False
+        real = series.Bucket.to_record
+
+        def hooked(bucket: series.Bucket) -> dict[str, Any]:
+            if self.worker is None:
+                self.worker = threading.Thread(target=self.action)
+                self.worker.start()
+                self.worker.join(self.wait)
+                self.landed = not self.worker.is_alive()
+            return real(bucket)
+
+        monkeypatch.setattr(series.Bucket, "to_record", hooked)
+
+    def join(self) -> None:
+        assert self.worker is not None, "the write never reached its buckets"
+        self.worker.join()
 
 
 def fail_after(real: Callable[..., Any], n: int) -> Callable[..., Any]:
@@ -603,6 +638,50 @@ class StoreSuite:
             won = list(pool.map(create, range(6)))
         assert won.count(True) == 1  # the others were told, none acknowledged and then lost
         assert store.get_doc("models", "raced") == {"v": won.index(True)}
+
+    # ------------------------------------------------------- visibility under writes
+    @pytest.mark.parametrize("based_on_revision", [False, True])
+    def test_a_write_never_commits_the_access_it_read_before_a_visibility_change(
+        self, backend: Backend, store: Store, monkeypatch: pytest.MonkeyPatch, based_on_revision: bool
+    ) -> None:
+        """A replace (or an append: a write based on the revision it read) whose header read came
+        before another process made the memory private must not leave it public: the change
+        lands after the commit, or the write loses (`ConcurrentWrite`) and its retry keeps it."""
+        store.put_memory(make_memory("m1", 30), make_derived(), access=Access("lab", public=True))
+        revision = store.revision("m1") if based_on_revision else None
+        with backend.open() as other:  # another process
+            # SQLite holds its write lock while it writes: the change waits for the commit
+            racer = MidWrite(monkeypatch, lambda: other.set_access("m1", Access("lab", public=False)), 0.5)
+            if backend.name != "sqlite":
+                racer.wait = 60.0  # no lock: the change lands mid-write, always
+            try:
+                store.put_memory(make_memory("m1", 31), make_derived(tag="v2"), replace=True, expected_revision=revision)
+                lost = False
+            except ConcurrentWrite:
+                lost = True
+            racer.join()
+            monkeypatch.undo()
+            assert racer.landed == (backend.name != "sqlite")
+            assert lost == racer.landed  # a write that saw an older header never commits over it
+            assert Access.of(store.header("m1")) == Access("lab", public=False)
+            assert Access.of(other.header("m1")) == Access("lab", public=False)
+            if lost:  # the retry reads the new access and keeps it
+                store.put_memory(make_memory("m1", 31), make_derived(tag="v2"), replace=True)
+            assert_same_memory(store.load_memory("m1"), make_memory("m1", 31))
+            assert Access.of(store.header("m1")) == Access("lab", public=False)
+
+    def test_a_visibility_change_is_a_new_revision_for_every_guard(self, store: Store) -> None:
+        store.put_memory(make_memory("m1", 32), make_derived(), access=Access("lab", public=True))
+        before = store.revision("m1")
+        store.set_access("m1", Access("lab", public=False))
+        assert store.revision("m1") != before
+        with pytest.raises(ConcurrentWrite):
+            store.put_memory(make_memory("m1", 33), make_derived(), replace=True, expected_revision=before)
+        with pytest.raises(ConcurrentWrite):
+            store.replace_derived("m1", make_derived(tag="v2"), expected_revision=before)
+        assert Access.of(store.header("m1")) == Access("lab", public=False)
+        with pytest.raises(MemoryNotFound):
+            store.set_access("nope", Access("lab", public=False))
 
     # -------------------------------------------------------------------- atomicity
     @pytest.mark.parametrize("replace", [False, True])

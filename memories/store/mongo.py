@@ -20,7 +20,8 @@ Atomicity without transactions. Every item and bucket document carries its memor
 the one the header names for that kind. A write (1) inserts a journal record listing every
 (kind, gen) it may leave behind, (2) stages all its documents under the new gen with unordered
 bulk inserts, (3) commits with ONE single-document write of the header (insert, or replace /
-`$set` guarded by the previous `rev`, so a concurrent writer loses instead of interleaving),
+`$set` guarded by the previous `rev` and revision, so a concurrent writer loses instead of
+interleaving; a visibility change moves both too, so no write commits the access it read before),
 then (4) deletes the documents of every listed (kind, gen) the header does not name - the old
 generation after a commit, its own staging after a failure - and drops the journal record. A
 read-modify-write names the revision it read (`expected_revision`) and its commit is guarded by
@@ -476,7 +477,7 @@ class MongoStore(Store):
                     self._commits.insert_one(header)
                 except DuplicateKeyError as e:
                     raise MemoryExists(memory.id) from e
-            elif self._commits.replace_one({"_id": memory.id, "rev": old["rev"]}, header).matched_count == 0:
+            elif self._commits.replace_one(_guard(old), header).matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory.id!r} changed during the upload")
 
         self._write(lease, stage, commit)
@@ -500,7 +501,7 @@ class MongoStore(Store):
         update["head.revision"] = new_revision()
 
         def commit() -> None:
-            res = self._commits.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})
+            res = self._commits.update_one(_guard(old), {"$set": update})
             if res.matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while its derived items were replaced")
 
@@ -508,13 +509,13 @@ class MongoStore(Store):
 
     @_guarded
     def delete_memory(self, memory_id: str) -> bool:
-        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
+        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1, "head.revision": 1})
         if old is None:
             return False
         lease = self._open_lease(memory_id, _new_gen(), list(old["gens"].items()))
 
         def commit() -> None:
-            if self._commits.delete_one({"_id": memory_id, "rev": old["rev"]}).deleted_count == 0:
+            if self._commits.delete_one(_guard(old)).deleted_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while it was deleted")
 
         self._write(lease, lambda lease: None, commit)
@@ -533,7 +534,10 @@ class MongoStore(Store):
 
     @_guarded
     def set_access(self, memory_id: str, access: Access) -> None:
-        update = {"$set": {"head.access": access.as_dict(), "head.revision": new_revision()}}
+        """A commit like any other: `rev` moves too, so a replace or append staged from the header
+        read before this change fails its guarded commit (and is retried on the new access)
+        instead of committing the access it read."""
+        update = {"$set": {"rev": _new_gen(), "head.access": access.as_dict(), "head.revision": new_revision()}}
         if self._commits.update_one({"_id": memory_id}, update).matched_count == 0:
             raise MemoryNotFound(memory_id)
 
@@ -743,6 +747,13 @@ class MongoStore(Store):
             raise MemoryNotFound(memory_id)
         gen: str | None = (head.get("gens") or {}).get(kind)
         return gen
+
+
+def _guard(old: Mapping[str, Any]) -> dict[str, Any]:
+    """The filter a commit is guarded by: the header exactly as read, commit id and revision
+    both (every write of a header, `set_access` included, moves both), so a write never commits
+    over a change it did not see - the access of a visibility change included."""
+    return {"_id": old["_id"], "rev": old["rev"], "head.revision": (old.get("head") or {}).get("revision")}
 
 
 def _check_revision(memory_id: str, old: Mapping[str, Any] | None, expected: str | None) -> None:
