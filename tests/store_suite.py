@@ -655,7 +655,8 @@ class StoreSuite:
             if backend.name != "sqlite":
                 racer.wait = 60.0  # no lock: the change lands mid-write, always
             try:
-                store.put_memory(make_memory("m1", 31), make_derived(tag="v2"), replace=True, expected_revision=revision)
+                new = make_memory("m1", 31)
+                store.put_memory(new, make_derived(tag="v2"), replace=True, expected_revision=revision)
                 lost = False
             except ConcurrentWrite:
                 lost = True
