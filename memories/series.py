@@ -1,7 +1,9 @@
 """Time-bucketed binary arrays: how pose and geometry series are laid out in every store.
 
 A series (one pose segment of a frame, or one object's geometry track) is cut into buckets of
-`BUCKET_SECONDS`. Each bucket holds its samples as little-endian float64 blobs and, so that
+`BUCKET_SECONDS`, and a window denser than `BUCKET_BYTES` of samples into several buckets (so a
+bucket stays far below MongoDB's 16 MiB document limit whatever the rate: 270,000 poses in 10 s
+are 17 MB). Each bucket holds its samples as little-endian float64 blobs and, so that
 interpolation across a bucket boundary needs no second read, a copy of the next bucket's first
 sample. The per-memory *series index* (the first time of every bucket) is small and lets a
 lookup pick the single bucket that can hold the answer before touching the store.
@@ -17,6 +19,9 @@ import numpy as np
 from core.model import GeometryTrack, PoseSegment
 
 BUCKET_SECONDS = 10.0
+#: most bytes of samples (times and values) one bucket holds: a quarter of MongoDB's 16 MiB
+#: document limit, the rest is margin for the next-sample copy, field names and BSON framing
+BUCKET_BYTES = 4 * 1024 * 1024
 POSE_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 
 
@@ -94,15 +99,26 @@ class SeriesInfo:
         return int(np.searchsorted(self.bucket_t_first, t, side="right")) - 1
 
 
-def _cut(t: np.ndarray, width: float) -> list[tuple[int, int]]:
-    """Index ranges [a, b) of samples falling into consecutive windows of `width` seconds."""
+def samples_per_bucket(columns: int, max_bytes: int = BUCKET_BYTES) -> int:
+    """Most samples of `columns` float64 values (plus the time) one bucket may hold."""
+    return max(1, max_bytes // (8 * (1 + columns)))
+
+
+def _cut(t: np.ndarray, width: float, max_samples: int | None = None) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of samples falling into consecutive windows of `width` seconds, a
+    window of more than `max_samples` cut into runs of that many. Times are strictly increasing
+    (validation), so every bucket starts at a time of its own and lookups by `bucket_t_first`
+    find the one bucket holding a time whichever way the series was cut."""
     if t.size == 0:
         return []
     window = np.floor((t - t[0]) / width).astype(np.int64)
     edges = np.flatnonzero(np.diff(window)) + 1
     starts = np.concatenate([[0], edges])
     ends = np.concatenate([edges, [t.size]])
-    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+    ranges = list(zip(starts.tolist(), ends.tolist(), strict=True))
+    if max_samples is None:
+        return ranges
+    return [(i, min(i + max_samples, b)) for a, b in ranges for i in range(a, b, max_samples)]
 
 
 def _bucketize(
@@ -115,7 +131,7 @@ def _bucketize(
     attrs: dict[str, Any],
     width: float,
 ) -> tuple[SeriesInfo, list[Bucket]]:
-    ranges = _cut(t, width)
+    ranges = _cut(t, width, samples_per_bucket(values.shape[1]))
     buckets = []
     for i, (a, b) in enumerate(ranges):
         nxt = b if b < t.size else None

@@ -506,6 +506,37 @@ class StoreSuite:
             assert bucket.values[k].tobytes() == np.hstack([seg.position[j], seg.orientation[j]]).tobytes()
         assert info.bucket_for(float(seg.t[0]) - 1.0) is None
 
+    def test_dense_series_are_cut_by_bytes_and_read_back_identically(self, store: Store) -> None:
+        """270,000 poses within 10 s (17 MB of samples, more than one MongoDB document may hold)
+        and a dense geometry track store like any memory: buckets of at most `BUCKET_BYTES`
+        of samples, the memory and every lookup through the index as uploaded."""
+        rng = np.random.default_rng(40)
+        n = 270_000
+        t = np.sort(rng.uniform(0.0, 10.0, n))
+        t = t[np.concatenate([[True], np.diff(t) > 0])]  # strictly increasing
+        dense = PoseSegment("wrist", "base", t, rng.normal(size=(t.size, 3)), _quaternions(rng, t.size))
+        tg = np.linspace(0.0, 9.99, 120_000)
+        lo = rng.normal(size=(tg.size, 3))
+        m = make_memory("m1", 41)
+        m.poses.append(dense)
+        m.geometry.append(GeometryTrack("knife", tg, lo, lo + 0.1, lo + 0.05))
+        store.put_memory(m, {})
+        assert_same_memory(store.load_memory("m1"), m)
+        infos = store.series_index("m1")
+        refs = [(i.kind, i.segment, b) for i in infos for b in range(len(i.bucket_t_first))]
+        got = store.read_buckets("m1", refs)
+        assert records(got) == expected_records(m)
+        assert max(len(r["t"]) + len(r["v"]) for r in records(got)) <= series.BUCKET_BYTES
+        info = next(i for i in infos if i.key == "wrist")
+        assert info.n == t.size and len(info.bucket_t_first) >= 5  # one 10 s window, cut by bytes
+        for probe in (t[0], t[65_535], t[65_536] - 1e-9, t[65_536], t[n // 2] + 1e-9, t[-1], t[-1] + 3.0):
+            b = info.bucket_for(float(probe))
+            (bucket,) = store.read_buckets("m1", [("pose", info.segment, b)])
+            j = int(np.searchsorted(t, probe, side="right")) - 1
+            k = int(np.searchsorted(bucket.t, probe, side="right")) - 1
+            assert k >= 0 and bucket.t[k] == t[j]
+            assert bucket.values[k].tobytes() == np.hstack([dense.position[j], dense.orientation[j]]).tobytes()
+
     def test_series_snapshot_reads_its_own_version_only(self, backend: Backend, store: Store) -> None:
         """A snapshot's reader answers the buckets of the revision it was taken at; after a
         replace or a delete, through this store object or another one on the same data (another

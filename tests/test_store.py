@@ -425,3 +425,25 @@ def test_killed_process_leaves_journal_for_recovery(mongo: Backend) -> None:
     with mongo.recover():
         pass
     assert mongo.raw() == raw
+
+
+def test_dense_buckets_stay_far_below_the_document_limit(mongo: Backend) -> None:
+    """270,000 poses in one 10 s window: every stored bucket document (BSON, as the server
+    holds it) is under half of MongoDB's 16 MiB limit."""
+    import bson
+    import numpy as np
+
+    from core.model import PoseSegment
+
+    m = make_memory("dense", 42)
+    t = np.arange(270_000) * (10.0 / 270_000)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (t.size, 1))
+    m.poses.append(PoseSegment("wrist", "base", t, np.zeros((t.size, 3)), q))
+    with mongo.open() as s:
+        s.put_memory(m, {})
+    client: pymongo.MongoClient = pymongo.MongoClient(mongo.url)
+    try:
+        sizes = [len(bson.encode(d)) for d in client.get_default_database()["buckets"].find({"memory": "dense"})]
+    finally:
+        client.close()
+    assert len(sizes) >= 5 and max(sizes) < 8 * 1024 * 1024
