@@ -95,7 +95,8 @@ _LOCK_STRIPES = [threading.RLock() for _ in range(256)]
 class Access:
     """Who may read a memory: everyone (`public`), or the tokens of its owner `group`.
 
-    A memory stored while authentication was off has no group and is public."""
+    A memory stored while authentication was off has no group and is public; made private, it
+    is for admins only (`scoped.Grant`)."""
 
     group: str | None = None
     public: bool = True
@@ -122,7 +123,7 @@ class Readable:
     def admits(self, memory_id: str, access: Access) -> bool:
         if self.ids is not None and memory_id not in self.ids:
             return False
-        return self.every or access.public or access.group is None or access.group == self.group
+        return self.every or access.public or (access.group is not None and access.group == self.group)
 
 
 @dataclass(frozen=True)

@@ -785,11 +785,8 @@ def _header_query(flt: MemoryFilter) -> dict[str, Any]:
     if flt.has_failures is not None:
         q["head.counts.failures"] = {"$gt": 0} if flt.has_failures else {"$lte": 0}
     if flt.readable is not None and not flt.readable.every:
-        q["$or"] = [
-            {"head.access.public": {"$ne": False}},
-            {"head.access.group": None},
-            {"head.access.group": flt.readable.group},
-        ]
+        group = flt.readable.group  # a memory of no group made private is for admins only
+        q["$or"] = [{"head.access.public": {"$ne": False}}, *([{"head.access.group": group}] if group else [])]
     if flt.readable is not None:
         if flt.readable.ids is not None:
             q["_id"] = {"$in": sorted(flt.readable.ids)}

@@ -39,7 +39,12 @@ class Forbidden(StoreError):
 @dataclass(frozen=True)
 class Grant:
     """What one caller may do: read its group's and public memories (`admin`: all), write its
-    group's (and unowned) ones if `write`, touch only `ids` if given."""
+    group's (and unowned) ones if `write`, touch only `ids` if given.
+
+    A memory stored while authentication was off belongs to no group: any writer may add to
+    it, but only admins change its visibility (else one group's writer could make it private
+    and take it from every other group); made private, it is for admins only. A memory's group
+    is the one it was made in: changing its visibility never moves it to another group."""
 
     group: str | None
     ids: frozenset[str] | None = None
@@ -54,9 +59,9 @@ class Grant:
     def read_refusal(self, memory_id: str, access: Access) -> str | None:
         if self.ids is not None and memory_id not in self.ids:
             return "outside the memories this token may use"
-        if self.admin or access.public or access.group is None or access.group == self.group:
+        if self.admin or access.public or (access.group is not None and access.group == self.group):
             return None
-        return "private to another group"
+        return "private to another group" if access.group is not None else "private to admins (it belongs to no group)"
 
     def write_refusal(self, memory_id: str, access: Access | None) -> str | None:
         if not self.write:
@@ -66,6 +71,12 @@ class Grant:
         if access is None or self.admin or access.group is None or access.group == self.group:
             return None
         return "owned by another group"
+
+    def visibility_refusal(self, memory_id: str, stored: Access, public: bool) -> str | None:
+        """Why this caller may not make a memory it may write `public` or private (None: it may)."""
+        if public == stored.public or self.admin or stored.group is not None:
+            return None
+        return "it was stored while authentication was off and belongs to no group: only admins change its visibility"
 
 
 class _AccessCache:
@@ -229,6 +240,8 @@ class ScopedStore(Store):
         stored = self._writable(memory.id)
         if access is None and stored is None:
             access = Access(self.grant.group, public=False)  # new memories are private to the group
+        if access is not None and stored is not None:  # a replace naming a visibility
+            access = self._new_access(memory.id, stored, access.public)
         self.inner.put_memory(memory, derived, replace=replace, expected_revision=expected_revision, access=access)
 
     def replace_derived(self, memory_id: str, derived: Derived, *, expected_revision: str | None = None) -> None:
@@ -244,10 +257,18 @@ class ScopedStore(Store):
         return self.inner.delete_memory(memory_id)
 
     def set_access(self, memory_id: str, access: Access) -> None:
+        """Only `access.public` is the caller's to choose: the memory stays in its group."""
         if self._stored_access(memory_id) is None:
             raise MemoryNotFound(memory_id)
-        self._writable(memory_id)
-        self.inner.set_access(memory_id, access)
+        stored = self._writable(memory_id)
+        assert stored is not None
+        self.inner.set_access(memory_id, self._new_access(memory_id, stored, access.public))
+
+    def _new_access(self, memory_id: str, stored: Access, public: bool) -> Access:
+        why = self.grant.visibility_refusal(memory_id, stored, public)
+        if why:
+            raise Forbidden(memory_id, why)
+        return Access(stored.group, public)
 
     # ------------------------------------------------------------------ side documents, plumbing
     def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:

@@ -320,7 +320,7 @@ class SQLiteStore(Store):
             where.append("has_failures = ?")
             args.append(int(flt.has_failures))
         if flt.readable is not None and not flt.readable.every:
-            where.append("(public = 1 OR owner IS NULL OR owner = ?)")
+            where.append("(public = 1 OR owner = ?)")
             args.append(flt.readable.group)
         if flt.readable is not None:
             if flt.readable.ids is not None:

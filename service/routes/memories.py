@@ -205,10 +205,9 @@ AccessIn = json_body(AccessBody)
 
 
 @router.patch("/memories/{memory_id}", summary="Change a memory's visibility")
-def patch_memory(memory_id: str, store: StoreDep, caller: CallerDep, body: AccessIn) -> dict[str, Any]:
-    head = require_memory(store, memory_id)
-    group = Access.of(head).group if caller.open or Access.of(head).group else caller.access("private").group
-    store.set_access(memory_id, Access(group, public=body.visibility == "public"))
+def patch_memory(memory_id: str, store: StoreDep, body: AccessIn) -> dict[str, Any]:
+    head = require_memory(store, memory_id)  # the memory stays in its group (none: admins alone change it)
+    store.set_access(memory_id, Access(Access.of(head).group, public=body.visibility == "public"))
     return summary(require_memory(store, memory_id))
 
 
