@@ -19,6 +19,7 @@ from typing import Any
 from memories.store.base import Store
 from parsers.spatial.affordance.classes import CLASSES, HAND
 from parsers.spatial.affordance.model import AffordanceModel, default_labels, scene_curves
+from service import model_owners
 from service.problems import Problem
 from service.state import KeyedCache
 
@@ -28,9 +29,17 @@ SHIPPED = Path(__file__).resolve().parents[1] / "parsers" / "spatial" / "models"
 _estimators = KeyedCache(8)
 
 
+def named_memories(doc: dict[str, Any]) -> list[str]:
+    """Every memory a stored model names: those it was trained on and those it skipped."""
+    return [*doc.get("memories", []), *(s["memory"] for s in doc.get("skipped", []))]
+
+
+model_owners.register(MODELS, named_memories)
+
+
 def summary(doc: dict[str, Any]) -> dict[str, Any]:
     keys = ("name", "kernel", "hand_node", "pair_classes", "counts", "cv_score", "memories", "skipped", "trained_at")
-    return {k: doc.get(k) for k in keys}
+    return {**{k: doc.get(k) for k in keys}, "visibility": model_owners.visibility_of(doc.get("owner"))}
 
 
 def shipped_doc() -> dict[str, Any] | None:
@@ -38,12 +47,15 @@ def shipped_doc() -> dict[str, Any] | None:
 
 
 def load(store: Store, name: str | None, where: str = "/query/model") -> dict[str, Any]:
-    if name is None or (name == DEFAULT_MODEL and store.get_doc(MODELS, name) is None):
+    """The named stored model (the shipped one for None, or for `kitchen` when none is stored
+    under that name); a 404 without one, a 403 for a stored one the caller may not see."""
+    stored = None if name is None else model_owners.readable(store, MODELS, name, store.get_doc(MODELS, name), where)
+    if name is None or (name == DEFAULT_MODEL and stored is None):
         doc = shipped_doc()
         if doc is None:
             raise Problem.at(404, "Model not found", where, "no affordance model given and none shipped")
         return doc
-    doc = store.get_doc(MODELS, name)
+    doc = stored
     if doc is None:
         detail = f"no affordance model {name!r} (train one with POST /affordances/models)"
         raise Problem.at(404, "Model not found", where, detail)

@@ -450,7 +450,10 @@ def validate(
 @app.command()
 def migrate(store: StoreOpt = None) -> None:
     """Bring a store written by an older version up to date (in place; old data stays readable)."""
-    done = _store(store).migrate()
+    from service import affordances, esec, model_owners  # noqa: F401 - they declare their model collections
+
+    opened = _store(store)
+    done = opened.migrate() + model_owners.migrate(opened)
     for step in done:
         typer.echo(f"migrated: {step}")
     typer.echo("the store is up to date" if not done else f"{len(done)} migration steps done")

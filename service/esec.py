@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from memories.store.base import MemoryNotFound, Store
 from parsers.spatial.esec import InvalidChain, check_esec
+from service import model_owners
 from service.problems import Problem
 
 if TYPE_CHECKING:
@@ -41,6 +42,14 @@ SUMMARY_KEYS = (
     "skipped",
     "trained_at",
 )
+
+
+def named_memories(doc: dict[str, Any]) -> list[str]:
+    """Every memory a stored model names: its examples and the examples it skipped."""
+    return [e["memory"] for e in [*doc.get("examples", []), *doc.get("skipped", [])]]
+
+
+model_owners.register(MODELS, named_memories)
 
 
 def recognition() -> ModuleType:
@@ -126,7 +135,7 @@ def resolve_all(store: Store, refs: Sequence[Ref], where: str, max_columns: int 
 
 
 def model_summary(doc: dict[str, Any]) -> dict[str, Any]:
-    return {k: doc.get(k) for k in SUMMARY_KEYS}
+    return {**{k: doc.get(k) for k in SUMMARY_KEYS}, "visibility": model_owners.visibility_of(doc.get("owner"))}
 
 
 def training_chains(
@@ -167,7 +176,8 @@ def train(store: Store, name: str, examples: list[dict[str, Any]], **params: Any
 
 
 def load_model(store: Store, name: str, where: str = "/model") -> dict[str, Any]:
-    doc = store.get_doc(MODELS, name)
+    """The stored model, a 404 without one, a 403 for one the caller may not see."""
+    doc = model_owners.readable(store, MODELS, name, store.get_doc(MODELS, name), where)
     if doc is None:
         raise Problem.at(404, "Model not found", where, f"no ESEC model {name!r} (train one with POST /esec/models)")
     return doc

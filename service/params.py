@@ -11,7 +11,7 @@ clock (`12.5`) or ISO 8601 (`2024-06-01T10:16:07.25Z`; no zone means UTC), parse
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import Query
 from pydantic import BeforeValidator, WithJsonSchema
@@ -64,3 +64,10 @@ def parse_window(value: str | None, name: str) -> tuple[float, float] | None:
             422, "Invalid interval", f"/query/{name}", "end before start", summary=f"{name} ends before it starts"
         )
     return a, b
+
+
+#: who may read a trained model (`service.model_owners`); None: private to the group when new, kept when replaced
+ModelVisibility = Annotated[
+    Literal["private", "public"] | None,
+    Query(description="private: only the training token's group may read the model; public: every token"),
+]

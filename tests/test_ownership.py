@@ -22,12 +22,15 @@ from tests.factories import memory_doc
 
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
-def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
+def url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     if request.param == "sqlite":
-        url = str(tmp_path / "store")
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        url = server.url(fresh_database_name())
+        return str(tmp_path / "store")
+    server: MongoServer = request.getfixturevalue("secantus_server")
+    return server.url(fresh_database_name())
+
+
+@pytest.fixture()
+def store(url: str) -> Iterator[Store]:
     s = open_store(url)
     try:
         yield s
@@ -107,3 +110,120 @@ def test_a_visibility_change_keeps_the_memory_in_its_group(store: Store) -> None
         assert r.status_code == 201 and Access.of(store.header("mine")) == Access("a", public=True)
         assert c.patch("/memories/mine", json={"visibility": "private"}, headers=people.a_writer).status_code == 200
         assert Access.of(store.header("mine")) == Access("a", public=False)
+
+
+# ------------------------------------------------------------------ trained models
+def upload_as(c: TestClient, doc: dict[str, Any], who: dict[str, str], query: str = "") -> str:
+    r = c.post(f"/memories{query}", json=doc, headers=who)
+    assert r.status_code == 201, r.text
+    return r.json()["id"]
+
+
+def esec_body(name: str, *memories: str) -> dict[str, Any]:
+    return {"name": name, "examples": [{"memory": m, "label": m.split("-")[0]} for m in memories], "epsilon": 42}
+
+
+def test_esec_models_are_owned_like_memories(store: Store) -> None:
+    from parsers.spatial.scenes import generate
+    from tests.test_api_esec import demo_doc
+
+    people = People(store, limited_to=("push-10", "put-10"))
+    with client(store) as c:
+        for label, seed in (("push", 10), ("put", 10), ("push", 11)):
+            upload_as(c, demo_doc(generate(label, seed)), people.b_writer)  # private to group b
+        upload_as(c, demo_doc(generate("put", 11)), people.a_writer, "?visibility=public")
+        r = c.post("/esec/models", json=esec_body("bm", "push-10", "put-10"), headers=people.b_writer)
+        assert r.status_code == 201 and r.json()["visibility"] == "private", r.text
+        r = c.post("/esec/models", json=esec_body("bm3", "push-10", "put-10", "push-11"), headers=people.b_writer)
+        assert r.status_code == 201
+        # another group neither reads, lists, uses nor overwrites them
+        r = c.get("/esec/models/bm", headers=people.a_reader)
+        assert r.status_code == 403 and "another group" in r.json()["detail"]
+        assert c.get("/esec/models", headers=people.a_reader).json()["items"] == []
+        r = c.post("/esec/classify", json={"model": "bm", "memories": ["put-11"]}, headers=people.a_reader)
+        assert r.status_code == 403 and r.json()["errors"][0]["pointer"] == "/model"
+        r = c.post("/esec/models?replace=true", json=esec_body("bm", "put-11", "put-11"), headers=people.a_writer)
+        assert r.status_code == 403
+        assert [e["memory"] for e in c.get("/esec/models/bm", headers=people.b_reader).json()["examples"]] == [
+            "push-10",
+            "put-10",
+        ]
+        # the group reads and uses them; a limited token only those built from its memories
+        assert [m["name"] for m in c.get("/esec/models", headers=people.b_reader).json()["items"]] == ["bm", "bm3"]
+        assert [m["name"] for m in c.get("/esec/models", headers=people.limited).json()["items"]] == ["bm"]
+        assert c.get("/esec/models/bm", headers=people.limited).status_code == 200
+        r = c.get("/esec/models/bm3", headers=people.limited)
+        assert r.status_code == 403 and "outside" in r.json()["detail"]
+        # the owner group makes one public; a replace by the owner keeps that visibility
+        again = esec_body("bm", "push-10", "put-10")
+        r = c.post("/esec/models?replace=true&visibility=public", json=again, headers=people.b_writer)
+        assert r.status_code == 201 and r.json()["visibility"] == "public"
+        assert c.get("/esec/models/bm", headers=people.a_reader).status_code == 200
+        r = c.post("/esec/models?replace=true", json=esec_body("bm", "push-10", "put-10"), headers=people.a_writer)
+        assert r.status_code == 403  # public to read, still b's to change
+        r = c.post("/esec/models?replace=true", json=esec_body("bm", "push-10", "put-10"), headers=people.b_writer)
+        assert r.status_code == 201 and r.json()["visibility"] == "public"
+
+
+def test_affordance_models_are_owned_like_memories(store: Store) -> None:
+    from parsers.spatial.affordance import kitchen
+
+    people = People(store, limited_to=("kitchen-200", "kitchen-201"))
+    with client(store) as c:
+        ids = [upload_as(c, kitchen.generate(200 + k), people.b_writer) for k in range(3)]
+        public = upload_as(c, kitchen.generate(9000), people.a_writer, "?visibility=public")
+        body = {"name": "ka", "memories": ids[:2], "kernel": "linear"}
+        r = c.post("/affordances/models", json=body, headers=people.b_writer)
+        assert r.status_code == 201 and r.json()["visibility"] == "private", r.text
+        r = c.post("/affordances/models", json={**body, "name": "ka3", "memories": ids}, headers=people.b_writer)
+        assert r.status_code == 201
+        assert c.get("/affordances/models/ka", headers=people.a_reader).status_code == 403
+        assert c.get("/affordances/models", headers=people.a_reader).json()["items"] == []
+        r = c.get(f"/memories/{public}/affordances", params={"model": "ka"}, headers=people.a_reader)
+        assert r.status_code == 403 and r.json()["errors"][0]["pointer"] == "/query/model"
+        r = c.post("/affordances/models?replace=true", json={**body, "memories": [public]}, headers=people.a_writer)
+        assert r.status_code == 403
+        assert c.get("/affordances/models/ka", headers=people.b_reader).json()["memories"] == ids[:2]
+        assert [m["name"] for m in c.get("/affordances/models", headers=people.limited).json()["items"]] == ["ka"]
+        assert c.get("/affordances/models/ka3", headers=people.limited).status_code == 403
+        r = c.get(f"/memories/{ids[0]}/affordances", params={"model": "ka"}, headers=people.limited)
+        assert r.status_code == 200 and r.json()["model"] == "ka"
+        # the shipped default model is everyone's
+        assert c.get(f"/memories/{public}/affordances", headers=people.a_reader).json()["model"] == "kitchen"
+
+
+def test_models_stored_before_owners_get_the_owner_of_their_memories(url: str, store: Store) -> None:
+    from typer.testing import CliRunner
+
+    from service import esec
+    from service.cli import app
+
+    people = People(store)
+    with client(store) as c:
+        upload_as(c, memory_doc("b1"), people.b_writer)
+        upload_as(c, memory_doc("b2"), people.b_writer)
+        upload_as(c, memory_doc("p1"), people.a_writer, "?visibility=public")
+        upload_as(c, memory_doc("a1"), people.a_writer)
+
+    def legacy(*memories: str) -> dict[str, Any]:  # what an older version stored: no owner
+        return {"name": "old", "examples": [{"memory": m, "label": "x"} for m in memories], "skipped": []}
+
+    for name, memories in (("of-b", ("b1", "b2")), ("public", ("p1",)), ("mixed", ("b1", "a1")), ("gone", ("zz",))):
+        store.put_doc(esec.MODELS, name, {**legacy(*memories), "name": name})
+
+    def seen() -> dict[str, list[str]]:
+        with client(store) as c:
+            return {
+                who: [m["name"] for m in c.get("/esec/models", headers=getattr(people, who)).json()["items"]]
+                for who in ("a_reader", "b_reader", "admin")
+            }
+
+    want = {"a_reader": ["public"], "b_reader": ["of-b", "public"], "admin": ["gone", "mixed", "of-b", "public"]}
+    assert seen() == want  # read as their memories are, before any migration
+    result = CliRunner().invoke(app, ["migrate", "--store", url])
+    assert result.exit_code == 0 and "owners written into 4 esec models" in result.output, result.output
+    assert store.get_doc(esec.MODELS, "of-b")["owner"] == {"group": "b", "public": False, "memories": ["b1", "b2"]}
+    assert store.get_doc(esec.MODELS, "mixed")["owner"]["group"] is None
+    assert seen() == want  # the same after it, now written down
+    result = CliRunner().invoke(app, ["migrate", "--store", url])
+    assert "owners written" not in result.output

@@ -9,9 +9,9 @@ from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
 
-from service import affordances
+from service import affordances, model_owners
 from service.deps import StoreDep, json_body, require_memory
-from service.problems import Problem
+from service.params import ModelVisibility
 
 router = APIRouter(tags=["affordances"])
 
@@ -39,23 +39,23 @@ ModelIn = json_body(AffordanceModelBody)
     status_code=201,
     summary="Train and store an affordance model (path-kernel SVM + CRF) from labelled memories",
 )
-async def post_model(body: ModelIn, store: StoreDep, replace: bool = False) -> dict[str, Any]:
-    if not replace and store.get_doc(affordances.MODELS, body.name) is not None:
-        raise Problem.at(409, "Model exists", "/name", f"model {body.name!r} exists; use ?replace=true")
+async def post_model(
+    body: ModelIn, store: StoreDep, replace: bool = False, visibility: ModelVisibility = None
+) -> dict[str, Any]:
+    model_owners.check_writable(store, affordances.MODELS, body.name, replace=replace, visibility=visibility)
 
     def run() -> dict[str, Any]:
         doc = affordances.train(store, body.name, list(body.memories), body.labels, body.kernel, body.hand_node)
         # the check above spares the training; this one decides a race of two creators (409, not lost)
-        if not store.put_doc(affordances.MODELS, body.name, doc, replace=replace):
-            raise Problem.at(409, "Model exists", "/name", f"model {body.name!r} exists; use ?replace=true")
-        return affordances.summary(doc)
+        stored = model_owners.save(store, affordances.MODELS, body.name, doc, replace=replace, visibility=visibility)
+        return affordances.summary(stored)
 
     return await run_in_threadpool(run)
 
 
 @router.get("/affordances/models", summary="Stored affordance models (and the shipped default)")
 def list_models(store: StoreDep) -> dict[str, Any]:
-    items = [affordances.summary(affordances.load(store, n)) for n in store.list_docs(affordances.MODELS)]
+    items = [affordances.summary(affordances.load(store, n)) for n in model_owners.names(store, affordances.MODELS)]
     shipped = affordances.shipped_doc()
     return {"items": items, "total": len(items), "default": None if shipped is None else affordances.summary(shipped)}
 

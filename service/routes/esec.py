@@ -21,6 +21,7 @@ from parsers.spatial.esec import BLOCK_NAMES, to_text
 from parsers.spatial.prediction import predict as predict_columns
 from parsers.spatial.similarity import SIMILARITIES, similarity_matrix
 from parsers.spatial.similarity import similarity as chain_similarity
+from service import model_owners
 from service.auth import reads
 from service.deps import SettingsDep, StoreDep, json_body, require_memory
 from service.esec import (
@@ -39,6 +40,7 @@ from service.esec import (
     stored_chain,
     train,
 )
+from service.params import ModelVisibility
 from service.problems import Problem
 
 router = APIRouter(tags=["esec"])
@@ -205,9 +207,10 @@ def post_similarity(body: SimilarityIn, store: StoreDep, settings: SettingsDep) 
     status_code=201,
     summary="Train and store an ESEC model from labelled memories",
 )
-def post_model(body: ModelIn, store: StoreDep, replace: bool = False) -> dict[str, Any]:
-    if not replace and store.get_doc(MODELS, body.name) is not None:
-        raise Problem.at(409, "Model exists", "/name", f"model {body.name!r} exists; use ?replace=true")
+def post_model(
+    body: ModelIn, store: StoreDep, replace: bool = False, visibility: ModelVisibility = None
+) -> dict[str, Any]:
+    model_owners.check_writable(store, MODELS, body.name, replace=replace, visibility=visibility)
     doc = train(
         store,
         body.name,
@@ -220,14 +223,13 @@ def post_model(body: ModelIn, store: StoreDep, replace: bool = False) -> dict[st
         cluster_penalty=body.cluster_penalty,
     )
     # the check above spares the training; this one decides a race of two creators (409, not lost)
-    if not store.put_doc(MODELS, body.name, json.loads(json.dumps(doc)), replace=replace):
-        raise Problem.at(409, "Model exists", "/name", f"model {body.name!r} exists; use ?replace=true")
-    return model_summary(doc)
+    doc = json.loads(json.dumps(doc))
+    return model_summary(model_owners.save(store, MODELS, body.name, doc, replace=replace, visibility=visibility))
 
 
 @router.get("/esec/models", summary="Stored ESEC models")
 def list_models(store: StoreDep) -> dict[str, Any]:
-    items = [model_summary(load_model(store, n)) for n in store.list_docs(MODELS)]
+    items = [model_summary(load_model(store, n)) for n in model_owners.names(store, MODELS)]
     return {"items": items, "total": len(items)}
 
 
