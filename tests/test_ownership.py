@@ -227,3 +227,35 @@ def test_models_stored_before_owners_get_the_owner_of_their_memories(url: str, s
     assert seen() == want  # the same after it, now written down
     result = CliRunner().invoke(app, ["migrate", "--store", url])
     assert "owners written" not in result.output
+
+
+# ------------------------------------------------------------------ a visibility change racing a write
+def test_a_replace_racing_a_patch_to_private_never_leaves_the_memory_public(
+    store: Store, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The PATCH lands while the replace is writing (after it read the header): the PATCH is
+    answered 200 and the memory stays private, whichever store (on MongoDB the replace loses its
+    commit and is retried on the new access; SQLite holds its write lock, the PATCH waits)."""
+    from tests.store_suite import MidWrite
+
+    people = People(store)
+    with client(store) as c:
+        upload_as(c, memory_doc("raced"), people.a_writer, "?visibility=public")
+        patched: list[int] = []
+
+        def patch() -> None:
+            r = c.patch("/memories/raced", json={"visibility": "private"}, headers=people.a_writer)
+            patched.append(r.status_code)
+
+        racer = MidWrite(monkeypatch, patch, 0.5 if store.name == "sqlite" else 60.0)
+        replaced = memory_doc("raced")
+        replaced["memory"]["name"] = "replaced"
+        r = c.post("/memories?replace=true", json=replaced, headers=people.a_writer)
+        racer.join()
+        monkeypatch.undo()
+        assert r.status_code == 201 and patched == [200]
+        assert racer.landed == (store.name != "sqlite")
+        assert c.get("/memories/raced", headers=people.a_reader).json()["name"] == "replaced"
+        assert visibility(c, "raced", people.a_reader) == "private"
+        assert visibility(c, "raced", people.b_reader) == 403
+        assert Access.of(store.header("raced")) == Access("a", public=False)
