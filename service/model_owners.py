@@ -23,11 +23,12 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from memories.store.base import Access, Store
+from memories.store.base import Access, ConcurrentWrite, Store
 from memories.store.scoped import Grant, ScopedStore
 from service.problems import Problem
 
 OWNER = "owner"
+WRITE_ATTEMPTS = 3  # replaces of one model that keep losing to writes from other processes: then a 409
 Visibility = Literal["private", "public"] | None
 
 
@@ -159,29 +160,34 @@ def save(
     """Store a trained model with its owner (see the module docstring); the document stored.
 
     A new one is created in one atomic step (two creators: one wins, the other gets its 409 or,
-    with `replace`, is checked against the winner); a replace is checked again against the
-    model as stored now, within this process's lock of the name."""
+    with `replace`, is checked against the winner); a replace is checked against the model as
+    stored now and committed only while it is still that one (`put_doc(expected=)`, from any
+    process): a replace never commits an owner or visibility it read before another write."""
     grant = grant_of(store)
     memories = frozenset(MEMORIES_OF[collection](doc))
     with store.exclusive(f"\0model\0{collection}\0{name}"):
-        stored = store.get_doc(collection, name)
-        if stored is None:
-            group = None if grant is None else grant.group
-            public = visibility == "public" if visibility is not None else grant is None
-            created = {**doc, OWNER: Owner(group, public, memories).as_dict()}
-            if store.put_doc(collection, name, created, replace=False):
-                return created
+        for _ in range(WRITE_ATTEMPTS):
             stored = store.get_doc(collection, name)
-        if not replace or stored is None:
-            raise Problem.at(409, "Model exists", "/name", f"model {name!r} exists; use ?replace=true")
-        owner = owner_of(store, collection, stored)
-        why = write_refusal(grant, owner, visibility)
-        if why:
-            raise forbidden(name, why, "/name")
-        public = owner.public if visibility is None else visibility == "public"
-        replaced = {**doc, OWNER: Owner(owner.group, public, memories).as_dict()}
-        store.put_doc(collection, name, replaced, replace=True)
-        return replaced
+            if stored is None:
+                group = None if grant is None else grant.group
+                public = visibility == "public" if visibility is not None else grant is None
+                created = {**doc, OWNER: Owner(group, public, memories).as_dict()}
+                if store.put_doc(collection, name, created, replace=False):
+                    return created
+                stored = store.get_doc(collection, name)
+            if not replace:
+                raise Problem.at(409, "Model exists", "/name", f"model {name!r} exists; use ?replace=true")
+            if stored is None:
+                continue  # deleted meanwhile: create it
+            owner = owner_of(store, collection, stored)
+            why = write_refusal(grant, owner, visibility)
+            if why:
+                raise forbidden(name, why, "/name")
+            public = owner.public if visibility is None else visibility == "public"
+            replaced = {**doc, OWNER: Owner(owner.group, public, memories).as_dict()}
+            if store.put_doc(collection, name, replaced, expected=stored):
+                return replaced
+    raise ConcurrentWrite(f"model {name!r} kept changing while it was replaced")
 
 
 def migrate(store: Store) -> list[str]:

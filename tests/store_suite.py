@@ -715,6 +715,32 @@ class StoreSuite:
         with pytest.raises(MemoryNotFound):
             store.set_access("nope", Access("lab", public=False))
 
+    def test_a_doc_replaced_only_while_it_is_the_one_read(self, backend: Backend, store: Store) -> None:
+        """Compare-and-set of side documents, across store objects (processes): a replace based
+        on a document another write has changed since is refused and changes nothing."""
+        assert store.put_doc("models", "m", {"v": 0, "owner": {"public": False}}) is True
+        read = store.get_doc("models", "m")
+        assert read is not None
+        with backend.open() as other:
+            assert other.put_doc("models", "m", {"v": 1, "owner": {"public": False}}, expected=read) is True
+            assert store.put_doc("models", "m", {"v": 2, "owner": {"public": True}}, expected=read) is False
+            assert other.get_doc("models", "m") == {"v": 1, "owner": {"public": False}}
+            now = store.get_doc("models", "m")
+            assert store.put_doc("models", "m", {"v": 3}, expected=now) is True
+        assert store.get_doc("models", "m") == {"v": 3}
+        assert store.put_doc("models", "gone", {"v": 0}, expected={"v": 0}) is False
+        assert store.get_doc("models", "gone") is None
+        barrier = threading.Barrier(4)
+        base = store.get_doc("models", "m")
+
+        def swap(i: int) -> bool:
+            barrier.wait()
+            return store.put_doc("models", "m", {"v": 10 + i}, expected=base)
+
+        with ThreadPoolExecutor(4) as pool:
+            won = list(pool.map(swap, range(4)))
+        assert won.count(True) == 1 and store.get_doc("models", "m") == {"v": 10 + won.index(True)}
+
     # -------------------------------------------------------------------- atomicity
     @pytest.mark.parametrize("replace", [False, True])
     def test_failure_while_writing_buckets_changes_nothing(

@@ -447,3 +447,17 @@ def test_dense_buckets_stay_far_below_the_document_limit(mongo: Backend) -> None
     finally:
         client.close()
     assert len(sizes) >= 5 and max(sizes) < 8 * 1024 * 1024
+
+
+def test_a_doc_written_before_digests_is_compared_whole(mongo: Backend) -> None:
+    client: pymongo.MongoClient = pymongo.MongoClient(mongo.url)
+    try:
+        with mongo.open() as s:
+            client.get_default_database()["docs"].insert_one({"collection": "models", "name": "old", "doc": {"v": 0}})
+            assert s.put_doc("models", "old", {"v": 9}, expected={"v": 1}) is False
+            assert s.get_doc("models", "old") == {"v": 0}
+            assert s.put_doc("models", "old", {"v": 2}, expected={"v": 0}) is True
+            assert s.put_doc("models", "old", {"v": 3}, expected={"v": 0}) is False  # now it has a digest
+            assert s.get_doc("models", "old") == {"v": 2}
+    finally:
+        client.close()

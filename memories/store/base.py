@@ -292,10 +292,20 @@ class Store(ABC):
         refs naming no bucket are left out. `MemoryNotFound` as for `items`."""
 
     @abstractmethod
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
         """Store a named side document (e.g. a trained ESEC model); True when written. Without
         `replace`, an existing one is kept and the answer is False, decided in the same atomic
-        step as the write (two creators of one name: exactly one wins)."""
+        step as the write (two creators of one name: exactly one wins). With `expected` (the
+        document as the caller read it) it is replaced only if it is still that one, in the same
+        atomic step: False when another write came first or it is gone (compare-and-set)."""
 
     @abstractmethod
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None: ...

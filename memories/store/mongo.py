@@ -10,7 +10,8 @@ Layout (database from the URL path, default `robomemory`):
   (memory, gen, type), (memory, gen, start), (memory, gen, id).
 * `buckets`: `series.Bucket.to_record()` plus `memory`, `gen` (bytes become BSON binary);
   unique index (memory, gen, kind, segment, index).
-* `docs`: named side documents `{collection, name, doc}`, unique index (collection, name).
+* `docs`: named side documents `{collection, name, doc, digest}`, unique index (collection, name);
+  `digest` (of `doc`) guards a compare-and-set replace.
 * `staging`: the write journal (below), `{_id: gen, memory, owner, process, touched, targets}`.
 * `owners`: one document per open store object (a writer process), `{_id, host, pid, started,
   alive_at}`, renewed by a heartbeat thread every `heartbeat` seconds.
@@ -63,6 +64,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+import json
 import logging
 import os
 import socket
@@ -701,19 +704,44 @@ class MongoStore(Store):
         raise ConcurrentWrite(f"memory {memory_id!r} kept changing while it was read")
 
     @_guarded
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
+        """Every write also stores the document's digest, so a compare-and-set (`expected`) is one
+        guarded replace of a small filter, whatever the size of the document."""
         key = {"collection": collection, "name": name}
+        record = {**key, "doc": doc, "digest": _digest(doc)}
+        if expected is not None:
+            return self._docs.replace_one(self._expected(key, expected), record).matched_count == 1
         if not replace:
             try:
-                self._docs.insert_one({**key, "doc": doc})
+                self._docs.insert_one(record)
             except DuplicateKeyError:  # the unique (collection, name) index: it exists
                 return False
             return True
         try:
-            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+            self._docs.replace_one(key, record, upsert=True)
         except DuplicateKeyError:  # a concurrent upsert inserted first; now it is a plain replace
-            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+            self._docs.replace_one(key, record, upsert=True)
         return True
+
+    def _expected(self, key: dict[str, Any], expected: Mapping[str, Any]) -> dict[str, Any]:
+        """The filter matching the stored document only while it is `expected`: by digest; one
+        written before digests is compared whole, then matched while it still has none (every
+        write since would have added one)."""
+        current = self._docs.find_one(key, {"digest": 1})
+        if current is None or "digest" in current:
+            return {**key, "digest": _digest(expected)}
+        full = self._docs.find_one(key)
+        if full is None or full.get("doc") != expected:
+            return {**key, "digest": "(changed)"}
+        return {**key, "digest": {"$exists": False}}
 
     @_guarded
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
@@ -754,6 +782,12 @@ def _guard(old: Mapping[str, Any]) -> dict[str, Any]:
     both (every write of a header, `set_access` included, moves both), so a write never commits
     over a change it did not see - the access of a visibility change included."""
     return {"_id": old["_id"], "rev": old["rev"], "head.revision": (old.get("head") or {}).get("revision")}
+
+
+def _digest(doc: Mapping[str, Any]) -> str:
+    """A side document's content digest (canonical JSON; what BSON holds beyond JSON by repr)."""
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
 
 
 def _check_revision(memory_id: str, old: Mapping[str, Any] | None, expected: str | None) -> None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
@@ -271,8 +271,16 @@ class ScopedStore(Store):
         return Access(stored.group, public)
 
     # ------------------------------------------------------------------ side documents, plumbing
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
-        return self.inner.put_doc(collection, name, doc, replace=replace)
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
+        return self.inner.put_doc(collection, name, doc, replace=replace, expected=expected)
 
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
         return self.inner.get_doc(collection, name)

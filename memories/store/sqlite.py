@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import sqlite3
 import threading
-from collections.abc import Collection, Iterator, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -438,9 +438,21 @@ class SQLiteStore(Store):
                 self._require(memory_id)
         return out
 
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
         verb = "INSERT OR REPLACE" if replace else "INSERT OR IGNORE"
         with self._transaction() as conn:
+            if expected is not None:
+                row = conn.execute("SELECT doc FROM docs WHERE collection=? AND name=?", (collection, name)).fetchone()
+                if row is None or decode(row[0]) != expected:
+                    return False
             return conn.execute(f"{verb} INTO docs VALUES (?,?,?)", (collection, name, json.dumps(doc))).rowcount > 0
 
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
