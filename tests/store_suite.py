@@ -23,7 +23,15 @@ import pytest
 
 from core.model import DERIVED_KINDS, FORMAT, ITEM_KINDS, GeometryTrack, Memory, PoseSegment
 from memories import series
-from memories.store.base import MemoryExists, MemoryFilter, MemoryNotFound, Store, VersionGone
+from memories.store.base import (
+    Access,
+    ConcurrentWrite,
+    MemoryExists,
+    MemoryFilter,
+    MemoryNotFound,
+    Store,
+    VersionGone,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 INF = float("inf")
@@ -260,6 +268,33 @@ def run_killed_writer(url: str, memory_id: str, seed: int, *, replace: bool, aft
     return subprocess.run(args, env=env, cwd=REPO, timeout=60, capture_output=True).returncode
 
 
+class MidWrite:
+    """Runs `action` in another thread in the middle of the next write of this process: once the
+    writer has read the stored header and encodes its first bucket, before it commits. The
+    writer waits up to `wait` seconds for the action (a backend holding its write lock makes the
+    action wait for the commit instead: then it lands after). `landed`: it finished mid-write."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, action: Callable[[], None], wait: float) -> None:
+        self.action, self.wait = action, wait
+        self.worker: threading.Thread | None = None
+        self.landed = False
+        real = series.Bucket.to_record
+
+        def hooked(bucket: series.Bucket) -> dict[str, Any]:
+            if self.worker is None:
+                self.worker = threading.Thread(target=self.action)
+                self.worker.start()
+                self.worker.join(self.wait)
+                self.landed = not self.worker.is_alive()
+            return real(bucket)
+
+        monkeypatch.setattr(series.Bucket, "to_record", hooked)
+
+    def join(self) -> None:
+        assert self.worker is not None, "the write never reached its buckets"
+        self.worker.join()
+
+
 def fail_after(real: Callable[..., Any], n: int) -> Callable[..., Any]:
     """`real`, except that calls after the first `n` raise: a failure mid-way through a write.
 
@@ -471,6 +506,37 @@ class StoreSuite:
             assert bucket.values[k].tobytes() == np.hstack([seg.position[j], seg.orientation[j]]).tobytes()
         assert info.bucket_for(float(seg.t[0]) - 1.0) is None
 
+    def test_dense_series_are_cut_by_bytes_and_read_back_identically(self, store: Store) -> None:
+        """270,000 poses within 10 s (17 MB of samples, more than one MongoDB document may hold)
+        and a dense geometry track store like any memory: buckets of at most `BUCKET_BYTES`
+        of samples, the memory and every lookup through the index as uploaded."""
+        rng = np.random.default_rng(40)
+        n = 270_000
+        t = np.sort(rng.uniform(0.0, 10.0, n))
+        t = t[np.concatenate([[True], np.diff(t) > 0])]  # strictly increasing
+        dense = PoseSegment("wrist", "base", t, rng.normal(size=(t.size, 3)), _quaternions(rng, t.size))
+        tg = np.linspace(0.0, 9.99, 120_000)
+        lo = rng.normal(size=(tg.size, 3))
+        m = make_memory("m1", 41)
+        m.poses.append(dense)
+        m.geometry.append(GeometryTrack("knife", tg, lo, lo + 0.1, lo + 0.05))
+        store.put_memory(m, {})
+        assert_same_memory(store.load_memory("m1"), m)
+        infos = store.series_index("m1")
+        refs = [(i.kind, i.segment, b) for i in infos for b in range(len(i.bucket_t_first))]
+        got = store.read_buckets("m1", refs)
+        assert records(got) == expected_records(m)
+        assert max(len(r["t"]) + len(r["v"]) for r in records(got)) <= series.BUCKET_BYTES
+        info = next(i for i in infos if i.key == "wrist")
+        assert info.n == t.size and len(info.bucket_t_first) >= 5  # one 10 s window, cut by bytes
+        for probe in (t[0], t[65_535], t[65_536] - 1e-9, t[65_536], t[n // 2] + 1e-9, t[-1], t[-1] + 3.0):
+            b = info.bucket_for(float(probe))
+            (bucket,) = store.read_buckets("m1", [("pose", info.segment, b)])
+            j = int(np.searchsorted(t, probe, side="right")) - 1
+            k = int(np.searchsorted(bucket.t, probe, side="right")) - 1
+            assert k >= 0 and bucket.t[k] == t[j]
+            assert bucket.values[k].tobytes() == np.hstack([dense.position[j], dense.orientation[j]]).tobytes()
+
     def test_series_snapshot_reads_its_own_version_only(self, backend: Backend, store: Store) -> None:
         """A snapshot's reader answers the buckets of the revision it was taken at; after a
         replace or a delete, through this store object or another one on the same data (another
@@ -603,6 +669,77 @@ class StoreSuite:
             won = list(pool.map(create, range(6)))
         assert won.count(True) == 1  # the others were told, none acknowledged and then lost
         assert store.get_doc("models", "raced") == {"v": won.index(True)}
+
+    # ------------------------------------------------------- visibility under writes
+    @pytest.mark.parametrize("based_on_revision", [False, True])
+    def test_a_write_never_commits_the_access_it_read_before_a_visibility_change(
+        self, backend: Backend, store: Store, monkeypatch: pytest.MonkeyPatch, based_on_revision: bool
+    ) -> None:
+        """A replace (or an append: a write based on the revision it read) whose header read came
+        before another process made the memory private must not leave it public: the change
+        lands after the commit, or the write loses (`ConcurrentWrite`) and its retry keeps it."""
+        store.put_memory(make_memory("m1", 30), make_derived(), access=Access("lab", public=True))
+        revision = store.revision("m1") if based_on_revision else None
+        with backend.open() as other:  # another process
+            # SQLite holds its write lock while it writes: the change waits for the commit
+            racer = MidWrite(monkeypatch, lambda: other.set_access("m1", Access("lab", public=False)), 0.5)
+            if backend.name != "sqlite":
+                racer.wait = 60.0  # no lock: the change lands mid-write, always
+            try:
+                new = make_memory("m1", 31)
+                store.put_memory(new, make_derived(tag="v2"), replace=True, expected_revision=revision)
+                lost = False
+            except ConcurrentWrite:
+                lost = True
+            racer.join()
+            monkeypatch.undo()
+            assert racer.landed == (backend.name != "sqlite")
+            assert lost == racer.landed  # a write that saw an older header never commits over it
+            assert Access.of(store.header("m1")) == Access("lab", public=False)
+            assert Access.of(other.header("m1")) == Access("lab", public=False)
+            if lost:  # the retry reads the new access and keeps it
+                store.put_memory(make_memory("m1", 31), make_derived(tag="v2"), replace=True)
+            assert_same_memory(store.load_memory("m1"), make_memory("m1", 31))
+            assert Access.of(store.header("m1")) == Access("lab", public=False)
+
+    def test_a_visibility_change_is_a_new_revision_for_every_guard(self, store: Store) -> None:
+        store.put_memory(make_memory("m1", 32), make_derived(), access=Access("lab", public=True))
+        before = store.revision("m1")
+        store.set_access("m1", Access("lab", public=False))
+        assert store.revision("m1") != before
+        with pytest.raises(ConcurrentWrite):
+            store.put_memory(make_memory("m1", 33), make_derived(), replace=True, expected_revision=before)
+        with pytest.raises(ConcurrentWrite):
+            store.replace_derived("m1", make_derived(tag="v2"), expected_revision=before)
+        assert Access.of(store.header("m1")) == Access("lab", public=False)
+        with pytest.raises(MemoryNotFound):
+            store.set_access("nope", Access("lab", public=False))
+
+    def test_a_doc_replaced_only_while_it_is_the_one_read(self, backend: Backend, store: Store) -> None:
+        """Compare-and-set of side documents, across store objects (processes): a replace based
+        on a document another write has changed since is refused and changes nothing."""
+        assert store.put_doc("models", "m", {"v": 0, "owner": {"public": False}}) is True
+        read = store.get_doc("models", "m")
+        assert read is not None
+        with backend.open() as other:
+            assert other.put_doc("models", "m", {"v": 1, "owner": {"public": False}}, expected=read) is True
+            assert store.put_doc("models", "m", {"v": 2, "owner": {"public": True}}, expected=read) is False
+            assert other.get_doc("models", "m") == {"v": 1, "owner": {"public": False}}
+            now = store.get_doc("models", "m")
+            assert store.put_doc("models", "m", {"v": 3}, expected=now) is True
+        assert store.get_doc("models", "m") == {"v": 3}
+        assert store.put_doc("models", "gone", {"v": 0}, expected={"v": 0}) is False
+        assert store.get_doc("models", "gone") is None
+        barrier = threading.Barrier(4)
+        base = store.get_doc("models", "m")
+
+        def swap(i: int) -> bool:
+            barrier.wait()
+            return store.put_doc("models", "m", {"v": 10 + i}, expected=base)
+
+        with ThreadPoolExecutor(4) as pool:
+            won = list(pool.map(swap, range(4)))
+        assert won.count(True) == 1 and store.get_doc("models", "m") == {"v": 10 + won.index(True)}
 
     # -------------------------------------------------------------------- atomicity
     @pytest.mark.parametrize("replace", [False, True])

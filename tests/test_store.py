@@ -425,3 +425,39 @@ def test_killed_process_leaves_journal_for_recovery(mongo: Backend) -> None:
     with mongo.recover():
         pass
     assert mongo.raw() == raw
+
+
+def test_dense_buckets_stay_far_below_the_document_limit(mongo: Backend) -> None:
+    """270,000 poses in one 10 s window: every stored bucket document (BSON, as the server
+    holds it) is under half of MongoDB's 16 MiB limit."""
+    import bson
+    import numpy as np
+
+    from core.model import PoseSegment
+
+    m = make_memory("dense", 42)
+    t = np.arange(270_000) * (10.0 / 270_000)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (t.size, 1))
+    m.poses.append(PoseSegment("wrist", "base", t, np.zeros((t.size, 3)), q))
+    with mongo.open() as s:
+        s.put_memory(m, {})
+    client: pymongo.MongoClient = pymongo.MongoClient(mongo.url)
+    try:
+        sizes = [len(bson.encode(d)) for d in client.get_default_database()["buckets"].find({"memory": "dense"})]
+    finally:
+        client.close()
+    assert len(sizes) >= 5 and max(sizes) < 8 * 1024 * 1024
+
+
+def test_a_doc_written_before_digests_is_compared_whole(mongo: Backend) -> None:
+    client: pymongo.MongoClient = pymongo.MongoClient(mongo.url)
+    try:
+        with mongo.open() as s:
+            client.get_default_database()["docs"].insert_one({"collection": "models", "name": "old", "doc": {"v": 0}})
+            assert s.put_doc("models", "old", {"v": 9}, expected={"v": 1}) is False
+            assert s.get_doc("models", "old") == {"v": 0}
+            assert s.put_doc("models", "old", {"v": 2}, expected={"v": 0}) is True
+            assert s.put_doc("models", "old", {"v": 3}, expected={"v": 0}) is False  # now it has a digest
+            assert s.get_doc("models", "old") == {"v": 2}
+    finally:
+        client.close()

@@ -95,7 +95,8 @@ _LOCK_STRIPES = [threading.RLock() for _ in range(256)]
 class Access:
     """Who may read a memory: everyone (`public`), or the tokens of its owner `group`.
 
-    A memory stored while authentication was off has no group and is public."""
+    A memory stored while authentication was off has no group and is public; made private, it
+    is for admins only (`scoped.Grant`)."""
 
     group: str | None = None
     public: bool = True
@@ -122,7 +123,7 @@ class Readable:
     def admits(self, memory_id: str, access: Access) -> bool:
         if self.ids is not None and memory_id not in self.ids:
             return False
-        return self.every or access.public or access.group is None or access.group == self.group
+        return self.every or access.public or (access.group is not None and access.group == self.group)
 
 
 @dataclass(frozen=True)
@@ -291,10 +292,20 @@ class Store(ABC):
         refs naming no bucket are left out. `MemoryNotFound` as for `items`."""
 
     @abstractmethod
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
         """Store a named side document (e.g. a trained ESEC model); True when written. Without
         `replace`, an existing one is kept and the answer is False, decided in the same atomic
-        step as the write (two creators of one name: exactly one wins)."""
+        step as the write (two creators of one name: exactly one wins). With `expected` (the
+        document as the caller read it) it is replaced only if it is still that one, in the same
+        atomic step: False when another write came first or it is gone (compare-and-set)."""
 
     @abstractmethod
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None: ...

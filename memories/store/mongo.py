@@ -10,7 +10,8 @@ Layout (database from the URL path, default `robomemory`):
   (memory, gen, type), (memory, gen, start), (memory, gen, id).
 * `buckets`: `series.Bucket.to_record()` plus `memory`, `gen` (bytes become BSON binary);
   unique index (memory, gen, kind, segment, index).
-* `docs`: named side documents `{collection, name, doc}`, unique index (collection, name).
+* `docs`: named side documents `{collection, name, doc, digest}`, unique index (collection, name);
+  `digest` (of `doc`) guards a compare-and-set replace.
 * `staging`: the write journal (below), `{_id: gen, memory, owner, process, touched, targets}`.
 * `owners`: one document per open store object (a writer process), `{_id, host, pid, started,
   alive_at}`, renewed by a heartbeat thread every `heartbeat` seconds.
@@ -20,7 +21,8 @@ Atomicity without transactions. Every item and bucket document carries its memor
 the one the header names for that kind. A write (1) inserts a journal record listing every
 (kind, gen) it may leave behind, (2) stages all its documents under the new gen with unordered
 bulk inserts, (3) commits with ONE single-document write of the header (insert, or replace /
-`$set` guarded by the previous `rev`, so a concurrent writer loses instead of interleaving),
+`$set` guarded by the previous `rev` and revision, so a concurrent writer loses instead of
+interleaving; a visibility change moves both too, so no write commits the access it read before),
 then (4) deletes the documents of every listed (kind, gen) the header does not name - the old
 generation after a commit, its own staging after a failure - and drops the journal record. A
 read-modify-write names the revision it read (`expected_revision`) and its commit is guarded by
@@ -62,6 +64,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+import json
 import logging
 import os
 import socket
@@ -476,7 +480,7 @@ class MongoStore(Store):
                     self._commits.insert_one(header)
                 except DuplicateKeyError as e:
                     raise MemoryExists(memory.id) from e
-            elif self._commits.replace_one({"_id": memory.id, "rev": old["rev"]}, header).matched_count == 0:
+            elif self._commits.replace_one(_guard(old), header).matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory.id!r} changed during the upload")
 
         self._write(lease, stage, commit)
@@ -500,7 +504,7 @@ class MongoStore(Store):
         update["head.revision"] = new_revision()
 
         def commit() -> None:
-            res = self._commits.update_one({"_id": memory_id, "rev": old["rev"]}, {"$set": update})
+            res = self._commits.update_one(_guard(old), {"$set": update})
             if res.matched_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while its derived items were replaced")
 
@@ -508,13 +512,13 @@ class MongoStore(Store):
 
     @_guarded
     def delete_memory(self, memory_id: str) -> bool:
-        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1})
+        old = self._commits.find_one({"_id": memory_id}, {"rev": 1, "gens": 1, "head.revision": 1})
         if old is None:
             return False
         lease = self._open_lease(memory_id, _new_gen(), list(old["gens"].items()))
 
         def commit() -> None:
-            if self._commits.delete_one({"_id": memory_id, "rev": old["rev"]}).deleted_count == 0:
+            if self._commits.delete_one(_guard(old)).deleted_count == 0:
                 raise ConcurrentWrite(f"memory {memory_id!r} changed while it was deleted")
 
         self._write(lease, lambda lease: None, commit)
@@ -533,7 +537,10 @@ class MongoStore(Store):
 
     @_guarded
     def set_access(self, memory_id: str, access: Access) -> None:
-        update = {"$set": {"head.access": access.as_dict(), "head.revision": new_revision()}}
+        """A commit like any other: `rev` moves too, so a replace or append staged from the header
+        read before this change fails its guarded commit (and is retried on the new access)
+        instead of committing the access it read."""
+        update = {"$set": {"rev": _new_gen(), "head.access": access.as_dict(), "head.revision": new_revision()}}
         if self._commits.update_one({"_id": memory_id}, update).matched_count == 0:
             raise MemoryNotFound(memory_id)
 
@@ -697,19 +704,44 @@ class MongoStore(Store):
         raise ConcurrentWrite(f"memory {memory_id!r} kept changing while it was read")
 
     @_guarded
-    def put_doc(self, collection: str, name: str, doc: dict[str, Any], *, replace: bool = True) -> bool:
+    def put_doc(
+        self,
+        collection: str,
+        name: str,
+        doc: dict[str, Any],
+        *,
+        replace: bool = True,
+        expected: Mapping[str, Any] | None = None,
+    ) -> bool:
+        """Every write also stores the document's digest, so a compare-and-set (`expected`) is one
+        guarded replace of a small filter, whatever the size of the document."""
         key = {"collection": collection, "name": name}
+        record = {**key, "doc": doc, "digest": _digest(doc)}
+        if expected is not None:
+            return self._docs.replace_one(self._expected(key, expected), record).matched_count == 1
         if not replace:
             try:
-                self._docs.insert_one({**key, "doc": doc})
+                self._docs.insert_one(record)
             except DuplicateKeyError:  # the unique (collection, name) index: it exists
                 return False
             return True
         try:
-            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+            self._docs.replace_one(key, record, upsert=True)
         except DuplicateKeyError:  # a concurrent upsert inserted first; now it is a plain replace
-            self._docs.replace_one(key, {**key, "doc": doc}, upsert=True)
+            self._docs.replace_one(key, record, upsert=True)
         return True
+
+    def _expected(self, key: dict[str, Any], expected: Mapping[str, Any]) -> dict[str, Any]:
+        """The filter matching the stored document only while it is `expected`: by digest; one
+        written before digests is compared whole, then matched while it still has none (every
+        write since would have added one)."""
+        current = self._docs.find_one(key, {"digest": 1})
+        if current is None or "digest" in current:
+            return {**key, "digest": _digest(expected)}
+        full = self._docs.find_one(key)
+        if full is None or full.get("doc") != expected:
+            return {**key, "digest": "(changed)"}
+        return {**key, "digest": {"$exists": False}}
 
     @_guarded
     def get_doc(self, collection: str, name: str) -> dict[str, Any] | None:
@@ -745,6 +777,19 @@ class MongoStore(Store):
         return gen
 
 
+def _guard(old: Mapping[str, Any]) -> dict[str, Any]:
+    """The filter a commit is guarded by: the header exactly as read, commit id and revision
+    both (every write of a header, `set_access` included, moves both), so a write never commits
+    over a change it did not see - the access of a visibility change included."""
+    return {"_id": old["_id"], "rev": old["rev"], "head.revision": (old.get("head") or {}).get("revision")}
+
+
+def _digest(doc: Mapping[str, Any]) -> str:
+    """A side document's content digest (canonical JSON; what BSON holds beyond JSON by repr)."""
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+
+
 def _check_revision(memory_id: str, old: Mapping[str, Any] | None, expected: str | None) -> None:
     """Refuse a read-modify-write whose base was deleted or changed since it was read."""
     if expected is None:
@@ -774,11 +819,8 @@ def _header_query(flt: MemoryFilter) -> dict[str, Any]:
     if flt.has_failures is not None:
         q["head.counts.failures"] = {"$gt": 0} if flt.has_failures else {"$lte": 0}
     if flt.readable is not None and not flt.readable.every:
-        q["$or"] = [
-            {"head.access.public": {"$ne": False}},
-            {"head.access.group": None},
-            {"head.access.group": flt.readable.group},
-        ]
+        group = flt.readable.group  # a memory of no group made private is for admins only
+        q["$or"] = [{"head.access.public": {"$ne": False}}, *([{"head.access.group": group}] if group else [])]
     if flt.readable is not None:
         if flt.readable.ids is not None:
             q["_id"] = {"$in": sorted(flt.readable.ids)}
