@@ -15,15 +15,23 @@ objects whose motion says nothing of their function) are printed with a `broad_`
   the path kernel with λ chosen by CV (`pairs.py`: exp(λ (k − 1)), λ = 0 the plain kernel),
   `plain_path_kernel_accuracy` the plain path kernel alone.
 
-Real data: `maniac_object_accuracy` — the MANIAC training split (80 demonstrations), object
-labels (Knife, Cucumber, Bowl, Plate, …) give the expected classes; 5-fold cross-validation over
-demonstrations (2 of each action per fold), trained and tested on MANIAC. The shipped kitchen
-model applied to MANIAC unchanged, and per-label results, are printed on stderr;
-`maniac_majority_accuracy` is the baseline of giving every object the training folds' most
-common class. MANIAC's key-frame centroids (about a dozen per demonstration, of whole segments:
-a hand's centroid stays ~0.4 m from the knife it holds) carry little of the motion the curves
-need, and its labels name object kinds, not their function in the demonstration (a bowl hiding a
-ball, a cup being put on a box).
+Real data: the MANIAC training split (80 demonstrations, read by the MANIAC importer), objects
+labelled by kind (`classes.kind_class`: knives, spoons, choppers tools; the food ingredients;
+bowls and cups containers; plates supports; boxes and unlabelled segments not scored), objects
+that touch nothing left out (the model abstains on them: no interaction). The role model (the
+shipped default's recipe, `service.affordance_training`) cross-validated by demonstration
+(grouped folds: 5, quick 3; calibration and both abstention thresholds fitted inside each
+training fold):
+
+* `maniac_object_accuracy` — answers right over all scored objects (an abstention is not right);
+* `maniac_answered_accuracy` — right over the answered ones; `maniac_abstained` — the share
+  with `class: null`; `maniac_argmax_accuracy` — the most probable class, never abstaining;
+* `maniac_majority_accuracy` — every object the training folds' most common class;
+* `maniac_transfer_accuracy` — the shipped kitchen curve model's argmax on MANIAC unchanged
+  (it abstains there in service: key-frame sampling is outside its domain; quick: every 4th demo).
+
+MANIAC's key-frame centroids (about a dozen per demonstration, of whole segments) carry little
+of the motion the curves need, which is why the default reads roles from contacts instead.
 
 Last line: `key=value` figures. `--quick` (≤ 60 s on an idle machine) uses fewer scenes and folds.
 """
@@ -34,21 +42,23 @@ import argparse
 import sys
 import time
 import warnings
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
 
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from memories.importers.maniac_graphml import import_maniac  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from parsers.spatial.affordance import kitchen  # noqa: E402
-from parsers.spatial.affordance.classes import CLASSES  # noqa: E402
+from parsers.spatial.affordance.classes import kind_class  # noqa: E402
 from parsers.spatial.affordance.curves import resampled  # noqa: E402
 from parsers.spatial.affordance.model import AffordanceModel, SceneCurves, default_labels, scene_curves  # noqa: E402
 from parsers.spatial.affordance.pairs import LENGTH, PairClassifier  # noqa: E402
+from parsers.spatial.affordance.role_model import N_TREES  # noqa: E402
+from service.affordance_training import ROOT, demo_paths, demo_scene, evaluate  # noqa: E402
 from service.affordances import shipped_doc  # noqa: E402
-from tests.maniac import demo_dirs, memory_doc  # noqa: E402
 
 GENERATED = (
     "pair_accuracy",
@@ -58,7 +68,16 @@ GENERATED = (
     "rbf_accuracy",
     "plain_path_kernel_accuracy",
 )
-KEYS = (*GENERATED, "maniac_object_accuracy", "maniac_majority_accuracy", *(f"broad_{k}" for k in GENERATED))
+MANIAC = (
+    "maniac_object_accuracy",
+    "maniac_majority_accuracy",
+    "maniac_abstained",
+    "maniac_answered_accuracy",
+    "maniac_argmax_accuracy",
+    "maniac_objects",
+    "maniac_transfer_accuracy",
+)
+KEYS = (*GENERATED, *MANIAC, *(f"broad_{k}" for k in GENERATED))
 
 
 def scenes(first: int, n: int, variety: str, label: str) -> list[SceneCurves]:
@@ -99,54 +118,34 @@ def generated(quick: bool, variety: str) -> dict[str, float]:
 
 
 def maniac(quick: bool) -> dict[str, float]:
-    demos = demo_dirs()
-    if not demos:
-        print("MANIAC training split not found (../shared/data/maniac/training)", file=sys.stderr)
-        return {"maniac_object_accuracy": float("nan")}
-    by_action: dict[str, list[Path]] = defaultdict(list)
-    for d in demos:
-        by_action[d.parent.name].append(d)
-    per = 5 if quick else 10
-    folds = 5
-    chosen = {a: ds[:per] for a, ds in sorted(by_action.items())}
-    data = {
-        d: scene_curves(parse_memory(memory_doc(d)))
-        for ds in chosen.values()
-        for d in tqdm(ds, desc="maniac", file=sys.stderr)
-    }
-    hits, total, majority = 0, 0, 0
-    per_label: dict[str, Counter] = defaultdict(Counter)
-    per_action: dict[str, Counter] = defaultdict(Counter)
-    action_of = {d: a for a, ds in chosen.items() for d in ds}
-    for k in range(folds):
-        test = [d for ds in chosen.values() for i, d in enumerate(ds) if i % folds == k]
-        train = [d for ds in chosen.values() for i, d in enumerate(ds) if i % folds != k]
-        model = AffordanceModel(kernel="path", grid="small" if quick else "full").fit([data[d] for d in train])
-        seen = Counter(c for d in train for c in default_labels(data[d]).values() if c in CLASSES)
-        common = seen.most_common(1)[0][0]  # the baseline: every object the training folds' most common class
-        for d, out in zip(test, model.predict([data[d] for d in test]), strict=True):
-            for o in out["objects"]:
-                if o["expected"] in CLASSES:
-                    total += 1
-                    hits += o["class"] == o["expected"]
-                    majority += common == o["expected"]
-                    per_label[str(o["type"])][o["class"]] += 1
-                    per_action[action_of[d]][o["class"] == o["expected"]] += 1
-    print("MANIAC cross-validated, predicted classes per label:", file=sys.stderr)
-    for label, counts in sorted(per_label.items()):
-        print(f"  {label:>10}: {dict(counts)}", file=sys.stderr)
-    print("MANIAC cross-validated object accuracy per action:", file=sys.stderr)
-    for action, c in sorted(per_action.items()):
-        print(f"  {action:>16}: {c[True] / max(1, c[True] + c[False]):.2f} of {c[True] + c[False]}", file=sys.stderr)
-    out = {"maniac_object_accuracy": hits / total if total else float("nan")}
-    if total:
-        print(f"MANIAC majority-class baseline (same folds): {majority / total:.3f}", file=sys.stderr)
-        out["maniac_majority_accuracy"] = majority / total
-    doc = shipped_doc()
+    """The role model cross-validated by demonstration on the shared MANIAC split (the shipped
+    default's recipe), the majority baseline of the same folds, and the shipped kitchen curve
+    model applied unchanged (`maniac_transfer_accuracy`: its argmax, abstentions aside)."""
+    paths = demo_paths(ROOT)
+    if not paths:
+        print(f"MANIAC training split not found ({ROOT})", file=sys.stderr)
+        return {}
+    t0 = time.perf_counter()
+    scenes = [demo_scene(p) for p in tqdm(paths, desc="maniac roles", file=sys.stderr)]
+    cv = evaluate(scenes, folds=3 if quick else 5, n_trees=40 if quick else N_TREES)
+    print(
+        f"MANIAC role model, cross-validated by demonstration ({time.perf_counter() - t0:.1f} s): {cv}", file=sys.stderr
+    )
+    out = {f"maniac_{k}": float(v) for k, v in cv.items() if k not in ("thresholds", "folds", "objects")}
+    out["maniac_objects"] = float(cv["objects"])
+    doc = shipped_doc("kitchen")
     if doc is not None:
-        shipped = AffordanceModel.from_state(doc["state"])
-        acc = shipped.score(list(data.values()))
-        print(f"shipped kitchen model on MANIAC unchanged (no MANIAC training): {acc:.3f}", file=sys.stderr)
+        kitchen_model = AffordanceModel.from_state(doc["state"])
+        step = 4 if quick else 1
+        memories = [parse_memory(import_maniac(p.read_bytes(), str(p.relative_to(ROOT)))) for p in paths[::step]]
+        hits = total = 0
+        for out_ in kitchen_model.predict(memories):
+            for o in out_["objects"]:
+                if kind_class(o["type"]) is not None:
+                    total += 1
+                    hits += o["class"] == kind_class(o["type"])
+        acc = hits / total if total else float("nan")
+        print(f"shipped kitchen model on MANIAC unchanged (argmax, {total} objects): {acc:.3f}", file=sys.stderr)
         out["maniac_transfer_accuracy"] = acc
     return out
 

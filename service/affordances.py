@@ -4,44 +4,79 @@ the shipped default model, and per-memory answers (what `routes/affordances.py` 
 A stored model is a named document (`affordance_models`) with the estimator's plain-JSON state
 (`AffordanceModel.to_state()`: chosen parameters and the training curves) plus what callers
 see. Fitted estimators are rebuilt from that state once per process and stored version
-(`KeyedCache`), so answering a memory costs its own curves and the CRF only. Without `model`,
-the shipped `kitchen` model answers (trained on generated kitchen scenes by
-`python -m parsers.spatial.affordance.train`).
+(`KeyedCache`), so answering a memory costs its own curves and the CRF only. A document's `kind`
+says which estimator it holds (`ESTIMATORS`): `curves` (the path-kernel SVM + CRF, the default
+for documents without one) or `roles` (the role model). Without `model`, the shipped `maniac`
+role model answers (trained on the real MANIAC training split by
+`python -m service.affordance_training`); the shipped `kitchen` curve model (generated kitchen
+scenes, `python -m parsers.spatial.affordance.train`) answers by name. Either abstains where
+its evidence ends (`parsers.spatial.affordance.abstain`): `class: null` with a `reason`.
 """
 
 from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from memories.store.base import Store
+from parsers.spatial.affordance.answer import ANSWERS
 from parsers.spatial.affordance.classes import CLASSES, HAND
 from parsers.spatial.affordance.model import AffordanceModel, default_labels, scene_curves
+from parsers.spatial.affordance.role_model import RoleModel, training_rows
+from parsers.spatial.affordance.roles import scene_roles
 from service.problems import Problem
 from service.state import KeyedCache
 
 MODELS = "affordance_models"
-DEFAULT_MODEL = "kitchen"
-SHIPPED = Path(__file__).resolve().parents[1] / "parsers" / "spatial" / "models" / "affordance_kitchen.json"
+DEFAULT_MODEL = "maniac"
+MODEL_DIR = Path(__file__).resolve().parents[1] / "parsers" / "spatial" / "models"
+#: shipped models by name: the default trained on real demonstrations, the generated-scene one
+SHIPPED = {"maniac": MODEL_DIR / "affordance_maniac.json", "kitchen": MODEL_DIR / "affordance_kitchen.json"}
+ESTIMATORS: dict[str, Callable[[dict[str, Any]], Any]] = {
+    "curves": AffordanceModel.from_state,
+    "roles": RoleModel.from_state,
+}
 _estimators = KeyedCache(8)
 
 
+def kind(doc: dict[str, Any]) -> str:
+    return str(doc.get("kind") or "curves")
+
+
 def summary(doc: dict[str, Any]) -> dict[str, Any]:
-    keys = ("name", "kernel", "hand_node", "pair_classes", "counts", "cv_score", "memories", "skipped", "trained_at")
-    return {k: doc.get(k) for k in keys}
+    keys = (
+        "name",
+        "kernel",
+        "hand_node",
+        "pair_classes",
+        "counts",
+        "cv_score",
+        "memories",
+        "skipped",
+        "trained_at",
+        "threshold",
+        "novelty_threshold",
+        "cross_validated",
+        "data",
+    )
+    extra = ("threshold", "novelty_threshold", "cross_validated", "data")
+    return {"kind": kind(doc), **{k: doc.get(k) for k in keys if k not in extra or k in doc}}
 
 
-def shipped_doc() -> dict[str, Any] | None:
-    return json.loads(SHIPPED.read_text()) if SHIPPED.is_file() else None
+def shipped_doc(name: str = DEFAULT_MODEL) -> dict[str, Any] | None:
+    path = SHIPPED.get(name)
+    return json.loads(path.read_text()) if path is not None and path.is_file() else None
 
 
 def load(store: Store, name: str | None, where: str = "/query/model") -> dict[str, Any]:
-    if name is None or (name == DEFAULT_MODEL and store.get_doc(MODELS, name) is None):
-        doc = shipped_doc()
+    name = DEFAULT_MODEL if name is None else name
+    if name in SHIPPED and store.get_doc(MODELS, name) is None:
+        doc = shipped_doc(name)
         if doc is None:
-            raise Problem.at(404, "Model not found", where, "no affordance model given and none shipped")
+            raise Problem.at(404, "Model not found", where, f"the shipped model {name!r} is not installed")
         return doc
     doc = store.get_doc(MODELS, name)
     if doc is None:
@@ -50,8 +85,8 @@ def load(store: Store, name: str | None, where: str = "/query/model") -> dict[st
     return doc
 
 
-def estimator(doc: dict[str, Any]) -> AffordanceModel:
-    return _estimators.get((doc["name"], doc["trained_at"]), lambda: AffordanceModel.from_state(doc["state"]))
+def estimator(doc: dict[str, Any]) -> Any:
+    return _estimators.get((doc["name"], doc["trained_at"]), lambda: ESTIMATORS[kind(doc)](doc["state"]))
 
 
 def train(
@@ -93,6 +128,8 @@ def train(
         used.append(mid)
     if not scenes:
         raise Problem.at(422, "Nothing to train on", "/memories", "no memory has two labelled objects with geometry")
+    if kernel == "roles":
+        return train_roles(store, name, used, [dict(labels.get(m, {})) for m in used], skipped)
     try:
         model = AffordanceModel(kernel=kernel, hand_node=hand_node).fit(scenes, labs)
     except ValueError as exc:
@@ -100,21 +137,46 @@ def train(
     return model.document(name, used, skipped)
 
 
+def train_roles(
+    store: Store, name: str, memory_ids: list[str], labels: list[dict[str, str | None]], skipped: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """A role model (`kernel: "roles"`) on the memories' role features, folds by memory."""
+    scenes = [scene_roles(store.load_memory(mid)) for mid in memory_ids]
+    x, y, groups, _ = training_rows(scenes, labels)
+    try:
+        model = RoleModel().fit(x, y, groups)
+    except ValueError as exc:
+        raise Problem.at(422, "Nothing to train on", "/memories", str(exc)) from None
+    from datetime import UTC, datetime
+
+    return {
+        "name": name,
+        "kind": "roles",
+        **model.describe(),
+        "memories": sorted(set(groups)),
+        "skipped": skipped,
+        "trained_at": datetime.now(UTC).isoformat(timespec="microseconds"),
+        "state": model.to_state(),
+    }
+
+
 def answer(store: Store, memory_id: str, doc: dict[str, Any]) -> dict[str, Any]:
-    """Every object's class and probabilities under the model, with the pair evidence."""
+    """Every object's class (or None with a reason) and probabilities under the model."""
     memory = store.load_memory(memory_id)
-    scene = scene_curves(memory)
-    if not scene.objects:
-        out: dict[str, Any] = {"memory": memory_id, "method": "none", "objects": [], "hands": scene.hands, "pairs": []}
-    else:
-        out = estimator(doc).predict_scene(scene)
+    out = ANSWERS[kind(doc)](estimator(doc), memory)
     expected = [o for o in out["objects"] if o["expected"] in CLASSES]
     hits = Counter(o["class"] == o["expected"] for o in expected)
     return {
         **out,
         "model": doc["name"],
+        "kind": kind(doc),
         "kernel": doc["kernel"],
         "classes": list(CLASSES),
         "hand_class": HAND,
-        "agreement": {"with_expected": hits[True], "scored": len(expected)},
+        "abstained": sum(o["class"] is None for o in out["objects"]),
+        "agreement": {
+            "with_expected": hits[True],
+            "scored": len(expected),
+            "abstained": sum(o["class"] is None for o in expected),
+        },
     }

@@ -210,10 +210,11 @@ def test_a_model_created_meanwhile_is_not_overwritten(client, monkeypatch):
     assert store.delete_doc(affordances.MODELS, "racy")
 
 
-def test_the_shipped_model_answers_by_default(client):
-    out = client.get("/memories/kitchen-9000/affordances").json()
-    assert out["model"] == "kitchen" and out["objects"]
-    assert client.get("/affordances/models").json()["default"]["name"] == "kitchen"
+def test_the_shipped_kitchen_model_answers_by_name(client):
+    out = client.get("/memories/kitchen-9000/affordances", params={"model": "kitchen"}).json()
+    assert out["model"] == "kitchen" and out["objects"] and out["domain"]["in_domain"]
+    assert any(o["class"] in CLASSES for o in out["objects"])
+    assert client.get("/affordances/models").json()["default"]["name"] == "maniac"
 
 
 def test_affordance_problems_are_pointed(client):

@@ -63,15 +63,28 @@ def test_relations_panel_enumerates_the_registry(browser, live):
 
 @pytest.mark.parametrize("viewport", [DESKTOP, PHONE], ids=["desktop", "phone"])
 def test_affordances_panel_shows_the_api_answer(browser, live, viewport):
-    with opened(browser, f"{live.base}/ui/memories/{SCENE}", viewport) as (page, _):
+    with opened(browser, f"{live.base}/ui/memories/{SCENE}?model=kitchen", viewport) as (page, _):
         page.wait_for_selector("#affordances[data-ready]", state="attached")
-        api = live.get(f"/memories/{SCENE}/affordances")
+        api = live.get(f"/memories/{SCENE}/affordances?model=kitchen")
         rows = page.eval_on_selector_all(
             "#affordance-table tbody tr", "rs => rs.map(r => [r.dataset.object, r.dataset.class])"
         )
-        assert dict(rows) == {o["id"]: o["class"] for o in api["objects"]}
+        assert dict(rows) == {o["id"]: o["class"] or "" for o in api["objects"]}
         assert "hand" not in dict(rows)  # an observed node, not classified
         status = page.locator("#affordances-status").inner_text()
         assert f"{api['agreement']['with_expected']} of {api['agreement']['scored']} objects" in status
         assert overflow(page) == 0
         shot(page, f"affordances-{viewport['width']}")
+
+
+def test_affordances_panel_shows_why_the_default_model_abstains(browser, live):
+    """The default model reads contacts; a generated scene has none: every object without a
+    class, the reason on the page."""
+    with opened(browser, f"{live.base}/ui/memories/{SCENE}", DESKTOP) as (page, _):
+        page.wait_for_selector("#affordances[data-ready]", state="attached")
+        api = live.get(f"/memories/{SCENE}/affordances")
+        assert not api["domain"]["in_domain"] and api["objects"]
+        flags = page.eval_on_selector_all("#affordance-table tbody tr", "rs => rs.map(r => r.dataset.abstained)")
+        assert flags == ["true"] * len(api["objects"])
+        assert api["domain"]["reason"] in page.locator("#affordances-status").inner_text()
+        assert api["domain"]["reason"] in page.locator("#affordance-table").inner_text()

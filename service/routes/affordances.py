@@ -27,7 +27,9 @@ class AffordanceModelBody(BaseModel):
         default_factory=dict,
         description="per memory, object -> tool|ingredient|support|container; default: by object type",
     )
-    kernel: Literal["path", "linear", "rbf"] = "path"
+    kernel: Literal["path", "linear", "rbf", "roles"] = Field(
+        "path", description="path/linear/rbf: distance-curve SVM + CRF; roles: the role model (contacts, key frames)"
+    )
     hand_node: bool = Field(True, description="declared hands as observed CRF nodes")
 
 
@@ -57,7 +59,13 @@ async def post_model(body: ModelIn, store: StoreDep, replace: bool = False) -> d
 def list_models(store: StoreDep) -> dict[str, Any]:
     items = [affordances.summary(affordances.load(store, n)) for n in store.list_docs(affordances.MODELS)]
     shipped = affordances.shipped_doc()
-    return {"items": items, "total": len(items), "default": None if shipped is None else affordances.summary(shipped)}
+    names = [n for n in affordances.SHIPPED if affordances.shipped_doc(n) is not None]
+    return {
+        "items": items,
+        "total": len(items),
+        "default": None if shipped is None else affordances.summary(shipped),
+        "shipped": names,
+    }
 
 
 @router.get("/affordances/models/{name}", summary="One affordance model")
@@ -69,7 +77,10 @@ def get_model(name: str, store: StoreDep) -> dict[str, Any]:
 async def memory_affordances(
     memory_id: str,
     store: StoreDep,
-    model: Annotated[str | None, Query(description="a stored model; default: the shipped kitchen model")] = None,
+    model: Annotated[
+        str | None,
+        Query(description="a stored or shipped model (maniac, kitchen); default: the shipped maniac role model"),
+    ] = None,
 ) -> dict[str, Any]:
     require_memory(store, memory_id)
     doc = affordances.load(store, model)

@@ -1,5 +1,6 @@
 /* Memory view, object affordances: each object's functional class (tool, ingredient, support
-   area, container) and its probabilities under an affordance model (GET /memories/{id}/affordances). */
+   area, container) and its probabilities under an affordance model (GET /memories/{id}/affordances),
+   or "no class" with the model's reason when it abstains (class null). */
 "use strict";
 
 (() => {
@@ -16,16 +17,28 @@
       style: `width:${(100 * probabilities[c]).toFixed(1)}%;background:${COLORS[c] || "#777"}` })));
   }
 
+  function verdict(o) {
+    if (o.class === null) return RM.el("td", { class: "abstained" }, RM.el("i", {}, "no class"), ` — ${o.reason}`);
+    return RM.el("td", {}, RM.el("b", {}, o.class));
+  }
+
+  function expected(o) {
+    if (!o.expected) return "–";
+    if (o.class === null) return `? ${o.expected}`;
+    return o.expected === o.class ? `✓ ${o.expected}` : `✗ ${o.expected}`;
+  }
+
   function table(data) {
-    const rows = data.objects.map((o) => RM.el("tr", { "data-object": o.id, "data-class": o.class },
+    const rows = data.objects.map((o) => RM.el("tr", { "data-object": o.id, "data-class": o.class === null ? "" : o.class,
+      "data-abstained": o.class === null ? "true" : "false" },
       RM.el("th", { scope: "row" }, o.id),
       RM.el("td", {}, o.type || "–"),
-      RM.el("td", {}, RM.el("b", {}, o.class)),
-      RM.el("td", { class: "num" }, `${RM.fmtNum(100 * o.probabilities[o.class], 1)} %`),
-      RM.el("td", {}, bar(o.probabilities, data.classes)),
-      RM.el("td", {}, o.expected ? (o.expected === o.class ? `✓ ${o.expected}` : `✗ ${o.expected}`) : "–")));
+      verdict(o),
+      RM.el("td", { class: "num" }, o.probability === null ? "–" : `${RM.fmtNum(100 * o.probability, 1)} %`),
+      RM.el("td", {}, Object.keys(o.probabilities).length ? bar(o.probabilities, data.classes) : "–"),
+      RM.el("td", {}, expected(o))));
     return RM.el("div", { class: "scroll" }, RM.el("table", { class: "list", id: "affordance-table" },
-      RM.el("thead", {}, RM.el("tr", {}, ["object", "type", "class", "p", "probabilities", "expected by type"]
+      RM.el("thead", {}, RM.el("tr", {}, ["object", "type", "class", "p", "probabilities", "expected by kind"]
         .map((h) => RM.el("th", { scope: "col" }, h)))),
       RM.el("tbody", {}, rows)));
   }
@@ -50,8 +63,10 @@
     } else {
       const a = data.agreement;
       RM.say("affordances-status", `Model ${data.model} (${data.kernel} kernel, ${data.method}); `
-        + `${a.with_expected} of ${a.scored} objects as their type suggests`
-        + (data.hands.length ? `; hands observed: ${data.hands.join(", ")}` : ""), "info");
+        + (data.domain && !data.domain.in_domain ? `no answer: ${data.domain.reason}; `
+          : `${a.with_expected} of ${a.scored} objects as their kind suggests, ${data.abstained} without a class; `)
+        + `threshold p ≥ ${RM.fmtNum(data.threshold, 2)}`
+        + (data.hands.length ? `; hands observed: ${data.hands.join(", ")}` : ""), data.domain && !data.domain.in_domain ? "warn" : "info");
       box.replaceChildren(legend(data.classes), table(data));
     }
     box.dataset.ready = "true";

@@ -52,6 +52,9 @@ TYPE_CLASSES: dict[str, str] = {
     **dict.fromkeys(("Bowl", "Cup", "Mug", "Pot", "Pan", "Glass", "Jar", "Container", "Bottle"), "container"),
 }
 HAND_TYPES = re.compile(r"hand|gripper", re.IGNORECASE)
+#: kinds whose function changes with the demonstration, so a label by kind would be a guess: a
+#: box is hidden under a bowl (support), has a cup put on it (support) or holds things (container)
+AMBIGUOUS_TYPES = frozenset({"Box"})
 
 
 def pair_class(a: str, b: str) -> str:
@@ -81,3 +84,14 @@ def expected_class(type_name: str | None) -> str | None:
         if name in TYPE_CLASSES:
             return TYPE_CLASSES[name]
     return None
+
+
+def kind_class(type_name: str | None) -> str | None:
+    """The class an object's kind settles (`expected_class`), None for kinds whose function
+    varies (`AMBIGUOUS_TYPES`) and for hands: the labels the role model learns from."""
+    cls = expected_class(type_name)
+    if cls == HAND or type_name is None:
+        return None
+    if type_name in AMBIGUOUS_TYPES or head_noun(type_name) in AMBIGUOUS_TYPES:
+        return None
+    return cls
