@@ -26,7 +26,7 @@ import numpy as np
 
 from memories.importers.maniac_graphml import import_maniac
 from memories.validation import parse_memory
-from parsers.spatial.affordance.role_model import RoleModel, cross_validate, training_rows
+from parsers.spatial.affordance.role_model import RoleModel, cross_validate, memory_rows, training_rows
 from parsers.spatial.affordance.roles import SceneRoles, scene_roles
 
 ROOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "maniac" / "training"
@@ -73,7 +73,7 @@ def figures(folds: list[Any], y: list[str], train_majority: list[str]) -> dict[s
 def evaluate(scenes: list[SceneRoles], folds: int, n_trees: int, seed: int = 0) -> dict[str, Any]:
     """Cross-validation by demonstration of the role model on these scenes."""
     x, y, groups, _ = training_rows(scenes)
-    outer = cross_validate(x, y, groups, folds=folds, seed=seed, n_trees=n_trees)
+    outer = cross_validate(x, y, groups, folds=folds, seed=seed, n_trees=n_trees, memories=memory_rows(scenes))
     ya = np.asarray(y, dtype=object)
     common = []
     for fold in outer:
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"no MANIAC demonstrations under {args.root}")
     scenes = [demo_scene(p, args.root) for p in paths]
     x, y, groups, _ = training_rows(scenes)
-    model = RoleModel(seed=args.seed).fit(x, y, groups)
+    model = RoleModel(seed=args.seed).fit(x, y, groups, np.array(list(memory_rows(scenes).values())))
     cv = evaluate(scenes, 5, model.n_trees, args.seed)
     from datetime import UTC, datetime
 

@@ -21,11 +21,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from memories.store.base import Store
 from parsers.spatial.affordance.answer import ANSWERS
 from parsers.spatial.affordance.classes import CLASSES, HAND
 from parsers.spatial.affordance.model import AffordanceModel, default_labels, scene_curves
-from parsers.spatial.affordance.role_model import RoleModel, training_rows
+from parsers.spatial.affordance.role_model import RoleModel, memory_rows, training_rows
 from parsers.spatial.affordance.roles import scene_roles
 from service.problems import Problem
 from service.state import KeyedCache
@@ -144,7 +146,8 @@ def train_roles(
     scenes = [scene_roles(store.load_memory(mid)) for mid in memory_ids]
     x, y, groups, _ = training_rows(scenes, labels)
     try:
-        model = RoleModel().fit(x, y, groups)
+        rows = np.array(list(memory_rows(scenes).values()))
+        model = RoleModel(positions=all(s.positions for s in scenes)).fit(x, y, groups, rows)
     except ValueError as exc:
         raise Problem.at(422, "Nothing to train on", "/memories", str(exc)) from None
     from datetime import UTC, datetime

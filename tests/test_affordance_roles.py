@@ -4,6 +4,7 @@ kitchen model by name, over REST."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from memories.validation import parse_memory
 from parsers.spatial.affordance import abstain, kitchen
 from parsers.spatial.affordance.answer import curve_answer, role_answer
 from parsers.spatial.affordance.classes import kind_class
-from parsers.spatial.affordance.role_model import THRESHOLDS, RoleModel, cross_validate, training_rows
+from parsers.spatial.affordance.role_model import THRESHOLDS, RoleModel, cross_validate, memory_rows, training_rows
 from parsers.spatial.affordance.roles import FEATURES, scene_roles
 from service.affordance_training import ROOT, demo_paths, demo_scene, evaluate
 from service.affordances import shipped_doc
@@ -106,7 +107,7 @@ def clusters(seed: int = 0, groups: int = 12) -> tuple[np.ndarray, list[str], li
 
 def test_role_model_is_calibrated_thresholded_and_round_trips():
     x, y, g = clusters()
-    model = RoleModel(n_trees=30).fit(x, y, g)
+    model = RoleModel(n_trees=30).fit(x, y, g, np.array([[0.1, 1.0, 1.5], [0.3, 2.0, 2.5]]))
     assert model.threshold_ in THRESHOLDS and np.isfinite(model.novelty_threshold_)
     p = model.predict_proba(x[:10])
     assert np.allclose(p.sum(1), 1.0) and (p >= 0).all()
@@ -115,6 +116,11 @@ def test_role_model_is_calibrated_thresholded_and_round_trips():
     assert v.cls is None and "unlike the training data" in v.reason and v.novelty > model.novelty_threshold_
     again = RoleModel.from_state(model.to_state())
     assert again.threshold_ == model.threshold_ and again.novelty_threshold_ == model.novelty_threshold_
+    assert (
+        again.memory_range_ == model.memory_range_
+        and model.unlike({"contact_density": 0.2, "held_at_once": 1.5, "objects": 2.0}) is None
+    )
+    assert "held_at_once 9.00" in model.unlike({"contact_density": 0.2, "held_at_once": 9.0, "objects": 2.0})
     assert np.allclose(again.predict_proba(x[:10]), p)
     answered = [w for w in model.verdicts(x) if w.cls is not None]
     assert answered and all(w.probability >= model.threshold_ for w in answered)
@@ -159,8 +165,8 @@ def test_labels_by_kind():
 def role_model() -> RoleModel:
     scenes = [scene_roles(parse_memory(cutting(f"cut-{k}"))) for k in range(4)]
     x, y, g, _ = training_rows(scenes)
-    assert sorted(set(y)) == ["ingredient", "support", "tool"] and "bowl" not in g  # the bowl: no interaction
-    return RoleModel(n_trees=20).fit(x, y, g)
+    assert sorted(set(y)) == ["ingredient", "support", "tool"] and len(y) == 4 * 3  # the bowl: no interaction
+    return RoleModel(n_trees=20).fit(x, y, g, np.array(list(memory_rows(scenes).values())))
 
 
 def test_the_role_model_abstains_outside_its_domain(role_model):
@@ -175,6 +181,22 @@ def test_the_role_model_abstains_outside_its_domain(role_model):
     assert all(o["class"] is None and o["reason"] for o in no_contacts["objects"])
     no_hand = role_answer(role_model, parse_memory(cutting(hand=False)))
     assert "no hand" in no_hand["domain"]["reason"] and all(o["class"] is None for o in no_hand["objects"])
+    blind = cutting()
+    blind.pop("geometry")
+    no_positions = role_answer(role_model, parse_memory(blind))
+    assert "no object positions" in no_positions["domain"]["reason"]
+    assert all(o["class"] is None for o in no_positions["objects"])
+
+
+def test_a_memory_where_everything_touches_everything_is_unlike_the_training_data(role_model):
+    doc = cutting()
+    ids = [o["id"] for o in doc["objects"]]
+    doc["contacts"] = [{"objects": [a, b], "intervals": [[0.0, 10.0]]} for a, b in itertools.combinations(ids, 2)]
+    scene = scene_roles(parse_memory(doc))
+    assert scene.descriptors["contact_density"] == 1.0 and scene.descriptors["held_at_once"] == 4.0
+    out = role_answer(role_model, parse_memory(doc))
+    assert not out["domain"]["in_domain"] and "unlike the training data: contact_density" in out["domain"]["reason"]
+    assert all(o["class"] is None and o["reason"] == out["domain"]["reason"] for o in out["objects"])
 
 
 def test_the_curve_model_abstains_on_key_frames():

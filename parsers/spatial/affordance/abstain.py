@@ -13,8 +13,10 @@ threshold, features unlike its training data) and `no interaction`:
   0.5 is Chow's rule at an abstention costing half a wrong answer (`role_model.ABSTAIN_COST`),
   a cost chosen before any result, not a value tuned on one.
 * `roles` (the role model): it reads roles from contacts and hands, so a memory that records no
-  contact, or declares no hand (nor arm), is outside it; so is a memory most of whose objects
-  (`NOVEL_SHARE`) are each unlike the training data.
+  contact, or declares no hand (nor arm), is outside it; so is a memory without object positions
+  for a model trained with them, a memory outside the training memories' range of `DESCRIPTORS`
+  (share of pairs in contact, objects held at once, number of objects), and a memory most of
+  whose objects (`NOVEL_SHARE`) are each unlike the training data.
 * both: an object that touches nothing and is touched by nothing while the memory records
   contacts has no interaction to read a function from (`no interaction`).
 """
@@ -72,6 +74,19 @@ def _no_hand(memory: Memory, seen: Mapping[str, Any]) -> str | None:
     return None if seen.get("agents") else "no hand (or arm) declared: who holds what cannot be read"
 
 
+def _no_positions(memory: Memory, seen: Mapping[str, Any]) -> str | None:
+    if seen.get("needs_positions") and not seen.get("positions"):
+        return (
+            "no object positions: the model was trained on contacts with positions (travel, hand distance, "
+            "height); without them its features are not the ones it learned"
+        )
+    return None
+
+
+def _unlike(memory: Memory, seen: Mapping[str, Any]) -> str | None:
+    return seen.get("unlike")
+
+
 def _novel(memory: Memory, seen: Mapping[str, Any]) -> str | None:
     novel, total = int(seen.get("novel", 0)), int(seen.get("answerable", 0))
     if total and novel / total > NOVEL_SHARE:
@@ -81,7 +96,7 @@ def _novel(memory: Memory, seen: Mapping[str, Any]) -> str | None:
 
 MEMORY_CHECKS: dict[str, tuple[Check, ...]] = {
     "curves": (_key_frames, _no_curves),
-    "roles": (_no_contacts, _no_hand, _novel),
+    "roles": (_no_contacts, _no_hand, _no_positions, _unlike, _novel),
 }
 
 

@@ -39,6 +39,9 @@ def role_answer(model: RoleModel, memory: Memory) -> dict[str, Any]:
     seen = {
         "contacts": scene.contacts,
         "agents": bool(scene.agents),
+        "positions": scene.positions,
+        "needs_positions": model.positions,
+        "unlike": model.unlike(scene.descriptors),
         "novel": sum(verdicts[k].novelty > model.novelty_threshold_ for k in answerable),
         "answerable": len(answerable),
     }

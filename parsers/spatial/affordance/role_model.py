@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from parsers.spatial.affordance.classes import kind_class
-from parsers.spatial.affordance.roles import FEATURES, SceneRoles
+from parsers.spatial.affordance.roles import DESCRIPTORS, FEATURES, SceneRoles
 
 N_TREES = 100
 MIN_LEAF = 2
@@ -44,6 +44,17 @@ THRESHOLDS = tuple(round(0.25 + 0.05 * k, 2) for k in range(14))  # 0.25 … 0.9
 ABSTAIN_COST = 0.5
 NEIGHBOURS = 5
 NOVELTY_QUANTILE = 0.99
+MEMORY_MARGIN = 0.25  # of the training memories' spread, on both sides of their range
+
+
+def memory_range(memories: np.ndarray | None) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+    """The training memories' range of each descriptor, widened by `MEMORY_MARGIN` of it."""
+    if memories is None or not len(memories):
+        return None
+    m = np.asarray(memories, float).reshape(-1, len(DESCRIPTORS))
+    lo, hi = m.min(0), m.max(0)
+    pad = MEMORY_MARGIN * (hi - lo) + 1e-9
+    return tuple(map(float, lo - pad)), tuple(map(float, hi + pad))
 
 
 @dataclass(frozen=True)
@@ -75,10 +86,11 @@ def _folds(y: np.ndarray, groups: np.ndarray, n: int, seed: int) -> list[tuple[n
 class RoleModel:
     kind = "roles"
 
-    def __init__(self, n_trees: int = N_TREES, folds: int = FOLDS, seed: int = 0) -> None:
+    def __init__(self, n_trees: int = N_TREES, folds: int = FOLDS, seed: int = 0, positions: bool = True) -> None:
         self.n_trees = n_trees
         self.folds = folds
         self.seed = seed
+        self.positions = positions  # trained on memories with positions: needs them to answer
 
     # -------------------------------------------------------------- fitting
     def _forest(self) -> Any:
@@ -96,11 +108,15 @@ class RoleModel:
             raise ValueError("the role model needs labelled objects from at least two memories")
         return CalibratedClassifierCV(self._forest(), method="sigmoid", cv=folds).fit(x, y)
 
-    def fit(self, x: np.ndarray, y: Sequence[str], groups: Sequence[str]) -> RoleModel:
-        """The calibrated forest, then both thresholds on the same training data."""
+    def fit(
+        self, x: np.ndarray, y: Sequence[str], groups: Sequence[str], memories: np.ndarray | None = None
+    ) -> RoleModel:
+        """The calibrated forest, then both thresholds on the same training data; `memories`
+        (one row of `DESCRIPTORS` per training memory) give the range of memories it knows."""
         self._fit_model(x, y, groups)
         self.threshold_, self.inner_risk_ = self._choose_threshold(self.x_, self.y_, self.groups_)
         self.novelty_threshold_ = self._novelty_threshold()
+        self.memory_range_ = memory_range(memories)
         return self
 
     def _fit_model(self, x: np.ndarray, y: Sequence[str], groups: Sequence[str]) -> None:
@@ -122,7 +138,7 @@ class RoleModel:
         for tr, te in _folds(y, groups, self.folds, self.seed + 1):
             if len(set(y[tr].tolist())) < 2 or len(set(groups[tr].tolist())) < 2:
                 continue
-            inner = RoleModel(self.n_trees, self.folds, self.seed)
+            inner = RoleModel(self.n_trees, self.folds, self.seed, self.positions)
             inner.classes_ = self.classes_
             model = inner._calibrated(x[tr], y[tr], groups[tr])
             cols = [list(model.classes_).index(c) if c in model.classes_ else -1 for c in self.classes_]
@@ -160,6 +176,20 @@ class RoleModel:
                 scores.append(self._knn(z[mine], z[~mine]))
         return float(np.quantile(np.concatenate(scores), NOVELTY_QUANTILE)) if scores else float("inf")
 
+    def unlike(self, descriptors: Mapping[str, float]) -> str | None:
+        """Why the memory is outside the training memories' range (`memory_range`), or None."""
+        if self.memory_range_ is None:
+            return None
+        lo, hi = self.memory_range_
+        for name, a, b in zip(DESCRIPTORS, lo, hi, strict=True):
+            v = float(descriptors.get(name, 0.0))
+            if not a <= v <= b:
+                return (
+                    f"the memory is unlike the training data: {name} {v:.2f} outside the training "
+                    f"memories' {a:.2f}–{b:.2f}"
+                )
+        return None
+
     # -------------------------------------------------------------- answering
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         """(n, len(classes_)) calibrated probabilities."""
@@ -196,7 +226,7 @@ class RoleModel:
 
     # -------------------------------------------------------------- state
     def get_params(self, deep: bool = True) -> dict[str, Any]:
-        return {"n_trees": self.n_trees, "folds": self.folds, "seed": self.seed}
+        return {"n_trees": self.n_trees, "folds": self.folds, "seed": self.seed, "positions": self.positions}
 
     def to_state(self) -> dict[str, Any]:
         return {
@@ -209,6 +239,7 @@ class RoleModel:
             "threshold": self.threshold_,
             "inner_risk": self.inner_risk_,
             "novelty_threshold": self.novelty_threshold_,
+            "memory_range": None if self.memory_range_ is None else [list(r) for r in self.memory_range_],
         }
 
     def describe(self) -> dict[str, Any]:
@@ -223,6 +254,7 @@ class RoleModel:
             "threshold": self.threshold_,
             "novelty_threshold": self.novelty_threshold_,
             "sampling": "any (contacts and key-frame or continuous positions)",
+            "needs_positions": self.positions,
         }
 
     @classmethod
@@ -237,6 +269,8 @@ class RoleModel:
         else:
             model.threshold_, model.novelty_threshold_ = float(state["threshold"]), float(state["novelty_threshold"])
             model.inner_risk_ = float(state.get("inner_risk", float("nan")))
+        rng = state.get("memory_range")
+        model.memory_range_ = None if rng is None else (tuple(rng[0]), tuple(rng[1]))
         return model
 
 
@@ -255,14 +289,24 @@ def cross_validate(
     folds: int = OUTER_FOLDS,
     seed: int = 0,
     n_trees: int = N_TREES,
+    memories: Mapping[str, Sequence[float]] | None = None,
 ) -> list[Fold]:
-    """Outer folds grouped by memory; each fold's model (calibration, both thresholds) sees its
-    training memories only."""
+    """Outer folds grouped by memory; each fold's model (calibration, both thresholds, the
+    memory range from `memories`: descriptors by memory) sees its training memories only."""
     ya, ga = np.asarray(y, dtype=object), np.asarray(groups, dtype=object)
     out = []
     for tr, te in _folds(ya, ga, folds, seed):
-        model = RoleModel(n_trees, FOLDS, seed).fit(x[tr], ya[tr], ga[tr])
-        out.append(Fold(sorted(set(ga[te].tolist())), model.threshold_, model.verdicts(x[te]), te))
+        known = set(ga[tr].tolist())
+        rows = None if memories is None else np.array([v for g, v in memories.items() if g in known], float)
+        model = RoleModel(n_trees, FOLDS, seed).fit(x[tr], ya[tr], ga[tr], rows)
+        verdicts = model.verdicts(x[te])
+        if memories is not None:  # a test memory outside the training memories' range: every object null
+            for k, g in enumerate(ga[te]):
+                reason = model.unlike(dict(zip(DESCRIPTORS, memories[g], strict=True))) if g in memories else None
+                if reason:
+                    v = verdicts[k]
+                    verdicts[k] = Verdict(None, v.probability, v.probabilities, reason, v.novelty)
+        out.append(Fold(sorted(set(ga[te].tolist())), model.threshold_, verdicts, te))
     return out
 
 
@@ -283,3 +327,8 @@ def training_rows(
                 gs.append(scene.memory_id)
                 ts.append(scene.types.get(o))
     return np.array(rows, float).reshape(-1, len(FEATURES)), ys, gs, ts
+
+
+def memory_rows(scenes: Sequence[SceneRoles]) -> dict[str, list[float]]:
+    """Each memory's `DESCRIPTORS`, by memory id (memories without objects left out)."""
+    return {s.memory_id: [s.descriptors[d] for d in DESCRIPTORS] for s in scenes if s.objects and s.descriptors}

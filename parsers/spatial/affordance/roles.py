@@ -18,7 +18,13 @@ object is seen, so key frames and frames give comparable numbers:
 * where it has positions: `travel` and `displacement` (path length and net displacement over
   the scene's largest), `hand_distance` (mean distance to the nearest hand over the scene's
   median object distance, scale-free: MANIAC's pixel graphs are in scaled pixels),
-  `height_rank` (0 the lowest object on average, 1 the highest) and `seen` (share of samples).
+  `height_rank` (0 the lowest object on average, 1 the highest) and `seen` (share of samples);
+  without positions they take neutral values (0, 0, 1, 0.5, 1) and `SceneRoles.positions` is
+  False, so a model trained with positions can refuse the memory (`abstain`).
+
+`descriptors` say what the memory is like as a whole (the share of its pairs in contact, the most
+objects held at once, how many objects): a model refuses a memory outside its training memories'
+range of these (`role_model.RoleModel.memory_range_`).
 
 `interactions(o)` counts the samples with any contact: an object that touches nothing and is
 touched by nothing has no role to read (`no interaction`: the model abstains).
@@ -36,6 +42,7 @@ from parsers.spatial.timeline import build_scene, part_aliases
 from parsers.spatial.tolerances import DEFAULT, tolerances_for
 from parsers.spatial.touching import alias_contacts, contact_mask
 
+DESCRIPTORS = ("contact_density", "held_at_once", "objects")
 FEATURES = (
     "held",
     "held_touching",
@@ -69,6 +76,8 @@ class SceneRoles:
     sampling: str = "continuous"
     contacts: int = 0  # object-level contact entries in the memory
     agents: list[str] = field(default_factory=list)  # hands and body parts that can hold
+    positions: bool = False  # whether the position features were measured (else neutral values)
+    descriptors: dict[str, float] = field(default_factory=dict)  # the memory's own (`DESCRIPTORS`)
 
     def row(self, obj: str) -> dict[str, float]:
         return dict(zip(FEATURES, map(float, self.features[self.objects.index(obj)]), strict=True))
@@ -109,7 +118,8 @@ def scene_roles(memory: Memory) -> SceneRoles:
     nodes = [o for o in ids if o not in agents]
     sampling = str((memory.header.get("meta") or {}).get("sampling") or "continuous")
     if not nodes or t.size == 0:
-        return SceneRoles(memory.id, nodes, hands, types, np.zeros((len(nodes), len(FEATURES))), {}, sampling, 0, [])
+        empty = np.zeros((len(nodes), len(FEATURES)))
+        return SceneRoles(memory.id, nodes, hands, types, empty, sampling=sampling, positions=scene is not None)
     touch: dict[tuple[str, str], np.ndarray] = {}
     for c in contacts:
         a, b = c["objects"]
@@ -130,11 +140,32 @@ def scene_roles(memory: Memory) -> SceneRoles:
         for k, o in enumerate(nodes)
     ]
     feats = np.array([[r[f] for f in FEATURES] for r in rows], float)
-    if scene is not None:
-        feats[:, FEATURES.index("height_rank")] = _rank(np.array([r["height_rank"] for r in rows]))
+    feats[:, FEATURES.index("height_rank")] = _rank(np.array([r["height_rank"] for r in rows]))  # 0.5 unknown
     interactions = {o: int(np.any([touching(o, x) for x in ids if x != o], axis=0).sum()) for o in nodes}
     present = [a for a in ids if a in agents]
-    return SceneRoles(memory.id, nodes, hands, types, feats, interactions, sampling, len(contacts), present)
+    described = descriptors(ids, nodes, touching, held)
+    return SceneRoles(
+        memory.id,
+        nodes,
+        hands,
+        types,
+        feats,
+        interactions,
+        sampling,
+        len(contacts),
+        present,
+        scene is not None,
+        described,
+    )
+
+
+def descriptors(ids: list[str], nodes: list[str], touching: Any, held: dict[str, np.ndarray]) -> dict[str, float]:
+    """What the memory is like as a whole (`DESCRIPTORS`): the mean share of its pairs in contact,
+    the most objects held at once, and its number of objects (log)."""
+    pairs = [(a, b) for i, a in enumerate(ids) for b in ids[i + 1 :]]
+    density = float(np.mean([touching(a, b).mean() for a, b in pairs])) if pairs else 0.0
+    at_once = float(np.sum([held[o] for o in nodes], axis=0).max()) if nodes else 0.0
+    return {"contact_density": density, "held_at_once": at_once, "objects": float(np.log(max(len(nodes), 1)))}
 
 
 def _centres(scene: Any, nodes: list[str], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -208,7 +239,7 @@ def _row(
         "travel": 0.0,
         "displacement": 0.0,
         "hand_distance": 1.0,
-        "height_rank": float(np.nanmean(height[:, k])) if positions and seen[:, k].any() else float("nan"),
+        "height_rank": float(np.nanmean(height[:, k])) if positions and seen[:, k].any() else float("nan"),  # ranked
         "seen": float(seen[:, k].mean()),
     }
     if positions:
