@@ -33,6 +33,19 @@ training fold):
 MANIAC's key-frame centroids (about a dozen per demonstration, of whole segments) carry little
 of the motion the curves need, which is why the default reads roles from contacts instead.
 
+Spread, baselines, ablations (the paper's protocol where it has one):
+
+* `object_accuracy_lo` / `_hi` — 95 % interval of the object accuracy, bootstrapped over held-out
+  scenes (a scene's objects resampled together); `maniac_object_accuracy_lo` / `_hi` and
+  `maniac_majority_accuracy_lo` / `_hi` the same over demonstrations of the cross-validation;
+* `argmax_object_accuracy` — each object's class from independent per-pair decisions (every
+  pair's most probable pair class votes for both its classes, the hand curve's for its one), no
+  CRF; `crf_vs_argmax` the CRF's object accuracy minus it;
+* `no_hand_object_accuracy` — the CRF without the hand node (the paper's graph);
+* `path_budget`, `linear_budget`, `rbf_budget` — the number of settings each kernel's
+  cross-validation chooses among (the budgets differ: path 384, RBF 16, linear 4 on the full
+  grid; the small grid of `--quick` 16, 2, 4); the comparison is not at equal budgets.
+
 Last line: `key=value` figures. `--quick` (≤ 60 s on an idle machine) uses fewer scenes and folds.
 """
 
@@ -44,7 +57,9 @@ import time
 import warnings
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -52,7 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from memories.importers.maniac_graphml import import_maniac  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from parsers.spatial.affordance import kitchen  # noqa: E402
-from parsers.spatial.affordance.classes import kind_class  # noqa: E402
+from parsers.spatial.affordance.classes import CLASSES, kind_class  # noqa: E402
 from parsers.spatial.affordance.curves import resampled  # noqa: E402
 from parsers.spatial.affordance.model import AffordanceModel, SceneCurves, default_labels, scene_curves  # noqa: E402
 from parsers.spatial.affordance.pairs import LENGTH, PairClassifier  # noqa: E402
@@ -63,6 +78,11 @@ from service.affordances import shipped_doc  # noqa: E402
 GENERATED = (
     "pair_accuracy",
     "object_accuracy",
+    "object_accuracy_lo",
+    "object_accuracy_hi",
+    "argmax_object_accuracy",
+    "crf_vs_argmax",
+    "no_hand_object_accuracy",
     "path_kernel_accuracy",
     "linear_accuracy",
     "rbf_accuracy",
@@ -76,8 +96,64 @@ MANIAC = (
     "maniac_argmax_accuracy",
     "maniac_objects",
     "maniac_transfer_accuracy",
+    "maniac_object_accuracy_lo",
+    "maniac_object_accuracy_hi",
+    "maniac_majority_accuracy_lo",
+    "maniac_majority_accuracy_hi",
 )
-KEYS = (*GENERATED, *MANIAC, *(f"broad_{k}" for k in GENERATED))
+BUDGETS = ("path_budget", "linear_budget", "rbf_budget")
+KEYS = (*GENERATED, *MANIAC, *(f"broad_{k}" for k in GENERATED), *BUDGETS)
+BOOTSTRAP = 2000
+
+
+def interval(groups: list[Any], hits: list[float], seed: int = 0) -> tuple[float, float]:
+    """95 % interval of the accuracy by a bootstrap over groups (scenes, demonstrations):
+    objects of one group are resampled together, as they are not independent."""
+    by: dict[Any, list[float]] = {}
+    for g, h in zip(groups, hits, strict=True):
+        by.setdefault(g, []).append(float(h))
+    sums = np.array([sum(v) for v in by.values()])
+    counts = np.array([len(v) for v in by.values()])
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(sums), (BOOTSTRAP, len(sums)))
+    acc = sums[draws].sum(1) / counts[draws].sum(1)
+    lo, hi = np.quantile(acc, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def argmax_classes(model: AffordanceModel, scene: SceneCurves) -> list[str]:
+    """Each object's class without the CRF: every pair's most probable pair class votes for
+    both its classes (an unordered pair says not which is which), the hand curve's for its one;
+    ties go to the larger summed pair probability. Independent per-pair decisions."""
+    pair, unary, _ = model.potentials(scene)
+    n = len(scene.objects)
+    out = []
+    for i in range(n):
+        votes, mass = np.zeros(len(CLASSES)), np.zeros(len(CLASSES))
+        for j in range(n):
+            if j != i and not np.allclose(pair[i, j], pair[i, j].flat[0]):  # a curve was classified
+                a, b = np.unravel_index(int(np.argmax(pair[i, j])), pair[i, j].shape)
+                votes[[a, b]] += 1
+                mass += pair[i, j].sum(1)
+        if not np.allclose(unary[i], unary[i, 0]):
+            votes[int(np.argmax(unary[i]))] += 1
+            mass += unary[i]
+        best = np.flatnonzero(votes == votes.max())
+        out.append(CLASSES[int(best[np.argmax(mass[best])])])
+    return out
+
+
+def per_object(model: AffordanceModel, test: list[SceneCurves]) -> tuple[list[int], list[bool], list[bool]]:
+    """(scene index, CRF right, argmax right) per labelled object."""
+    groups, crf_hits, argmax_hits = [], [], []
+    for k, (scene, out) in enumerate(zip(test, model.predict(test), strict=True)):
+        labels = default_labels(scene)
+        for o, cls in zip(out["objects"], argmax_classes(model, scene), strict=True):
+            if labels.get(o["id"]) in CLASSES:
+                groups.append(k)
+                crf_hits.append(o["class"] == labels[o["id"]])
+                argmax_hits.append(cls == labels[o["id"]])
+    return groups, crf_hits, argmax_hits
 
 
 def scenes(first: int, n: int, variety: str, label: str) -> list[SceneCurves]:
@@ -100,9 +176,14 @@ def generated(quick: bool, variety: str) -> dict[str, float]:
         f"[{variety}] path kernel on curves as they are: {model.pairs_.params_}, classes {dict(Counter(te_y))}",
         file=sys.stderr,
     )
+    groups, crf_hits, argmax_hits = per_object(model, test)
+    out["object_accuracy_lo"], out["object_accuracy_hi"] = interval(groups, crf_hits)
+    out["argmax_object_accuracy"] = float(np.mean(argmax_hits))
+    out["crf_vs_argmax"] = out["object_accuracy"] - out["argmax_object_accuracy"]
     flat = AffordanceModel(kernel="path", hand_node=False, grid=grid).fit(train)
+    out["no_hand_object_accuracy"] = flat.score(test)
     print(
-        f"[{variety}] object accuracy without the hand node (the paper's graph): {flat.score(test):.3f}",
+        f"[{variety}] object accuracy without the hand node (the paper's graph): {out['no_hand_object_accuracy']:.3f}",
         file=sys.stderr,
     )
     tr_r = [resampled(c, LENGTH) for c in tr_c]
@@ -131,7 +212,12 @@ def maniac(quick: bool) -> dict[str, float]:
     print(
         f"MANIAC role model, cross-validated by demonstration ({time.perf_counter() - t0:.1f} s): {cv}", file=sys.stderr
     )
-    out = {f"maniac_{k}": float(v) for k, v in cv.items() if k not in ("thresholds", "folds", "objects")}
+    out = {f"maniac_{k}": float(v) for k, v in cv.items() if k not in ("thresholds", "folds", "objects", "records")}
+    demos = [r[0] for r in cv["records"]]
+    out["maniac_object_accuracy_lo"], out["maniac_object_accuracy_hi"] = interval(demos, [r[1] for r in cv["records"]])
+    out["maniac_majority_accuracy_lo"], out["maniac_majority_accuracy_hi"] = interval(
+        demos, [r[2] for r in cv["records"]]
+    )
     out["maniac_objects"] = float(cv["objects"])
     doc = shipped_doc("kitchen")
     if doc is not None:
@@ -159,6 +245,9 @@ def main() -> None:
     figures = generated(args.quick, "paper")
     figures.update({f"broad_{k}": v for k, v in generated(args.quick, "broad").items()})
     figures.update(maniac(args.quick))
+    grid = "small" if args.quick else "full"
+    for kernel in ("path", "linear", "rbf"):  # settings each kernel's CV chooses among
+        figures[f"{kernel}_budget"] = float(len(PairClassifier(kernel, grid=grid)._grid()))
     figures["total_s"] = time.perf_counter() - t0
     for k, v in figures.items():
         print(f"{k:>24}: {v:.4g}", file=sys.stderr)

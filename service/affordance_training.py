@@ -81,6 +81,12 @@ def evaluate(scenes: list[SceneRoles], folds: int, n_trees: int, seed: int = 0) 
         common.append(Counter(ya[k] for k in range(len(ya)) if k not in test).most_common(1)[0][0])
     out: dict[str, Any] = figures(outer, y, common)
     out["thresholds"] = [f.threshold for f in outer]
+    ga = np.asarray(groups, dtype=object)
+    out["records"] = [  # (memory, answered right, majority right) per object, for intervals
+        (str(ga[i]), v.cls == ya[i], c == ya[i])
+        for f, c in zip(outer, common, strict=True)
+        for i, v in zip(f.index, f.verdicts, strict=True)
+    ]
     out["folds"] = len(outer)
     return out
 
@@ -113,11 +119,11 @@ def main(argv: list[str] | None = None) -> None:
         "trained_at": datetime.now(UTC).isoformat(timespec="microseconds"),
         "command": f"python -m service.affordance_training --seed {args.seed}",
         "data": "MANIAC training split (80 demonstrations), labels by object kind",
-        "cross_validated": cv,
+        "cross_validated": {k: v for k, v in cv.items() if k != "records"},
         "state": model.to_state(),
     }
     args.out.write_text(json.dumps(doc, separators=(",", ":")))
-    print(f"saved {args.out} ({args.out.stat().st_size} bytes): {cv}", file=sys.stderr)
+    print(f"saved {args.out} ({args.out.stat().st_size} bytes): {doc['cross_validated']}", file=sys.stderr)
 
 
 if __name__ == "__main__":

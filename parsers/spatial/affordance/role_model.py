@@ -44,7 +44,7 @@ THRESHOLDS = tuple(round(0.25 + 0.05 * k, 2) for k in range(14))  # 0.25 … 0.9
 ABSTAIN_COST = 0.5
 NEIGHBOURS = 5
 NOVELTY_QUANTILE = 0.99
-MEMORY_MARGIN = 0.25  # of the training memories' spread, on both sides of their range
+MEMORY_MARGIN = 0.5  # of the training memories' spread, on both sides of their range (held-out demos vary)
 
 
 def memory_range(memories: np.ndarray | None) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
