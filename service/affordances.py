@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from memories.store.base import Store
+from parsers.spatial.affordance.abstain import sampling
 from parsers.spatial.affordance.answer import ANSWERS
 from parsers.spatial.affordance.classes import CLASSES, HAND
 from parsers.spatial.affordance.model import AffordanceModel, default_labels, scene_curves
@@ -59,12 +60,13 @@ def summary(doc: dict[str, Any]) -> dict[str, Any]:
         "memories",
         "skipped",
         "trained_at",
+        "sampling",
         "threshold",
         "novelty_threshold",
         "cross_validated",
         "data",
     )
-    extra = ("threshold", "novelty_threshold", "cross_validated", "data")
+    extra = ("sampling", "threshold", "novelty_threshold", "cross_validated", "data")
     return {"kind": kind(doc), **{k: doc.get(k) for k in keys if k not in extra or k in doc}}
 
 
@@ -136,7 +138,8 @@ def train(
         model = AffordanceModel(kernel=kernel, hand_node=hand_node).fit(scenes, labs)
     except ValueError as exc:
         raise Problem.at(422, "Nothing to train on", "/memories", str(exc)) from None
-    return model.document(name, used, skipped)
+    kinds = {sampling(store.load_memory(mid)) for mid in used}
+    return {**model.document(name, used, skipped), "sampling": kinds.pop() if len(kinds) == 1 else "mixed"}
 
 
 def train_roles(
@@ -166,7 +169,7 @@ def train_roles(
 def answer(store: Store, memory_id: str, doc: dict[str, Any]) -> dict[str, Any]:
     """Every object's class (or None with a reason) and probabilities under the model."""
     memory = store.load_memory(memory_id)
-    out = ANSWERS[kind(doc)](estimator(doc), memory)
+    out = ANSWERS[kind(doc)](estimator(doc), memory, doc.get("sampling"))
     expected = [o for o in out["objects"] if o["expected"] in CLASSES]
     hits = Counter(o["class"] == o["expected"] for o in expected)
     return {

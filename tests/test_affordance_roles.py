@@ -249,6 +249,9 @@ def client(tmp_path_factory) -> Iterator[TestClient]:
         upload(c, kitchen.generate(9000))
         for k in range(3):
             upload(c, cutting(f"cut-{k}"))
+            keyed = cutting(f"keyed-{k}")
+            keyed["memory"]["meta"]["sampling"] = "key-frames"
+            upload(c, keyed)
         yield c
 
 
@@ -295,3 +298,14 @@ def test_train_a_role_model_over_rest(client):
     assert out["kind"] == "roles" and by["bowl"]["reason"] == abstain.NO_INTERACTION
     one = client.post("/affordances/models", json={**body, "name": "one", "memories": ["cut-0"]})
     assert one.status_code == 422 and "two memories" in one.json()["detail"]
+
+
+def test_a_curve_model_is_held_to_the_sampling_it_was_trained_on(client):
+    r = client.post("/affordances/models", json={"name": "keyed", "memories": ["keyed-0", "keyed-1", "keyed-2"]})
+    assert r.status_code == 201, r.text
+    assert r.json()["kind"] == "curves" and r.json()["sampling"] == "key-frames"
+    same = client.get("/memories/keyed-0/affordances", params={"model": "keyed"}).json()
+    assert same["domain"]["in_domain"] and any(o["probability"] is not None for o in same["objects"])
+    other = client.get("/memories/kitchen-9000/affordances", params={"model": "keyed"}).json()
+    assert not other["domain"]["in_domain"] and "continuous sampling" in other["domain"]["reason"]
+    assert all(o["class"] is None for o in other["objects"])

@@ -5,7 +5,8 @@ of what it needs (`MEMORY_CHECKS`, a registry: the first failing check's reason 
 object `class: null`), then per object the model's own verdict (probability under its
 threshold, features unlike its training data) and `no interaction`:
 
-* `curves` (the path-kernel SVM + CRF, trained on continuous 30 fps distance curves): a
+* `curves` (the path-kernel SVM + CRF; the shipped one trained on continuous 30 fps distance
+  curves; a model trained over REST records its memories' sampling and is held to it): a
   key-frame memory (`meta.sampling = "key-frames"`, or samples further apart than
   `MAX_CURVE_STEP` s) has no curves of the kind it learned; a memory without a pair of objects
   with geometry has none at all. Objects whose CRF marginal is under `CURVE_THRESHOLD` are
@@ -52,12 +53,17 @@ def sampling(memory: Memory) -> str:
 
 
 def _key_frames(memory: Memory, seen: Mapping[str, Any]) -> str | None:
-    if sampling(memory) == "key-frames":
+    """A curve model reads curves sampled as its training memories were (`trained_on`:
+    continuous, key-frames or mixed; the shipped kitchen model: continuous 30 fps)."""
+    trained_on, here = str(seen.get("trained_on") or "continuous"), sampling(memory)
+    if trained_on == "mixed" or here == trained_on:
+        return None
+    if here == "key-frames":
         return (
             "key-frame sampling: this model reads continuous distance curves (trained at 30 fps); "
             "a key-frame memory has no such curves — ask a role model (the default) instead"
         )
-    return None
+    return "continuous sampling: this model was trained on key-frame curves, which these are not"
 
 
 def _no_curves(memory: Memory, seen: Mapping[str, Any]) -> str | None:

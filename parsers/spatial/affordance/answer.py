@@ -32,7 +32,7 @@ def _null(oid: str, type_name: str | None, reason: str) -> dict[str, Any]:
     }
 
 
-def role_answer(model: RoleModel, memory: Memory) -> dict[str, Any]:
+def role_answer(model: RoleModel, memory: Memory, trained_on: str | None = None) -> dict[str, Any]:
     scene = scene_roles(memory)
     verdicts = model.verdicts(scene.features) if scene.objects else []
     answerable = [k for k, o in enumerate(scene.objects) if scene.interactions.get(o, 0) > 0]
@@ -80,9 +80,10 @@ def role_answer(model: RoleModel, memory: Memory) -> dict[str, Any]:
     }
 
 
-def curve_answer(model: AffordanceModel, memory: Memory) -> dict[str, Any]:
+def curve_answer(model: AffordanceModel, memory: Memory, trained_on: str | None = None) -> dict[str, Any]:
+    """`trained_on`: the sampling of the model's training memories (default continuous)."""
     scene = scene_curves(memory)
-    seen = {"curves": bool(scene.objects) and bool(scene.object_pairs())}
+    seen = {"curves": bool(scene.objects) and bool(scene.object_pairs()), "trained_on": trained_on}
     domain = abstain.domain_reason("curves", memory, seen)
     base: dict[str, Any] = {
         "memory": memory.id,
@@ -116,4 +117,4 @@ def _touched(memory: Memory) -> set[str] | None:
     return {o for c in contacts for o in c["objects"]} if contacts else None
 
 
-ANSWERS: dict[str, Callable[[Any, Memory], dict[str, Any]]] = {"roles": role_answer, "curves": curve_answer}
+ANSWERS: dict[str, Callable[[Any, Memory, str | None], dict[str, Any]]] = {"roles": role_answer, "curves": curve_answer}
