@@ -15,15 +15,36 @@ objects whose motion says nothing of their function) are printed with a `broad_`
   the path kernel with λ chosen by CV (`pairs.py`: exp(λ (k − 1)), λ = 0 the plain kernel),
   `plain_path_kernel_accuracy` the plain path kernel alone.
 
-Real data: `maniac_object_accuracy` — the MANIAC training split (80 demonstrations), object
-labels (Knife, Cucumber, Bowl, Plate, …) give the expected classes; 5-fold cross-validation over
-demonstrations (2 of each action per fold), trained and tested on MANIAC. The shipped kitchen
-model applied to MANIAC unchanged, and per-label results, are printed on stderr;
-`maniac_majority_accuracy` is the baseline of giving every object the training folds' most
-common class. MANIAC's key-frame centroids (about a dozen per demonstration, of whole segments:
-a hand's centroid stays ~0.4 m from the knife it holds) carry little of the motion the curves
-need, and its labels name object kinds, not their function in the demonstration (a bowl hiding a
-ball, a cup being put on a box).
+Real data: the MANIAC training split (80 demonstrations, read by the MANIAC importer), objects
+labelled by kind (`classes.kind_class`: knives, spoons, choppers tools; the food ingredients;
+bowls and cups containers; plates supports; boxes and unlabelled segments not scored), objects
+that touch nothing left out (the model abstains on them: no interaction). The role model (the
+shipped default's recipe, `service.affordance_training`) cross-validated by demonstration
+(grouped folds: 5, quick 3; calibration and both abstention thresholds fitted inside each
+training fold):
+
+* `maniac_object_accuracy` — answers right over all scored objects (an abstention is not right);
+* `maniac_answered_accuracy` — right over the answered ones; `maniac_abstained` — the share
+  with `class: null`; `maniac_argmax_accuracy` — the most probable class, never abstaining;
+* `maniac_majority_accuracy` — every object the training folds' most common class;
+* `maniac_transfer_accuracy` — the shipped kitchen curve model's argmax on MANIAC unchanged
+  (it abstains there in service: key-frame sampling is outside its domain; quick: every 4th demo).
+
+MANIAC's key-frame centroids (about a dozen per demonstration, of whole segments) carry little
+of the motion the curves need, which is why the default reads roles from contacts instead.
+
+Spread, baselines, ablations (the paper's protocol where it has one):
+
+* `object_accuracy_lo` / `_hi` — 95 % interval of the object accuracy, bootstrapped over held-out
+  scenes (a scene's objects resampled together); `maniac_object_accuracy_lo` / `_hi` and
+  `maniac_majority_accuracy_lo` / `_hi` the same over demonstrations of the cross-validation;
+* `argmax_object_accuracy` — each object's class from independent per-pair decisions (every
+  pair's most probable pair class votes for both its classes, the hand curve's for its one), no
+  CRF; `crf_vs_argmax` the CRF's object accuracy minus it;
+* `no_hand_object_accuracy` — the CRF without the hand node (the paper's graph);
+* `path_budget`, `linear_budget`, `rbf_budget` — the number of settings each kernel's
+  cross-validation chooses among (the budgets differ: path 384, RBF 16, linear 4 on the full
+  grid; the small grid of `--quick` 16, 2, 4); the comparison is not at equal budgets.
 
 Last line: `key=value` figures. `--quick` (≤ 60 s on an idle machine) uses fewer scenes and folds.
 """
@@ -34,31 +55,105 @@ import argparse
 import sys
 import time
 import warnings
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from memories.importers.maniac_graphml import import_maniac  # noqa: E402
 from memories.validation import parse_memory  # noqa: E402
 from parsers.spatial.affordance import kitchen  # noqa: E402
-from parsers.spatial.affordance.classes import CLASSES  # noqa: E402
+from parsers.spatial.affordance.classes import CLASSES, kind_class  # noqa: E402
 from parsers.spatial.affordance.curves import resampled  # noqa: E402
 from parsers.spatial.affordance.model import AffordanceModel, SceneCurves, default_labels, scene_curves  # noqa: E402
 from parsers.spatial.affordance.pairs import LENGTH, PairClassifier  # noqa: E402
+from parsers.spatial.affordance.role_model import N_TREES  # noqa: E402
+from service.affordance_training import ROOT, demo_paths, demo_scene, evaluate  # noqa: E402
 from service.affordances import shipped_doc  # noqa: E402
-from tests.maniac import demo_dirs, memory_doc  # noqa: E402
 
 GENERATED = (
     "pair_accuracy",
     "object_accuracy",
+    "object_accuracy_lo",
+    "object_accuracy_hi",
+    "argmax_object_accuracy",
+    "crf_vs_argmax",
+    "no_hand_object_accuracy",
     "path_kernel_accuracy",
     "linear_accuracy",
     "rbf_accuracy",
     "plain_path_kernel_accuracy",
 )
-KEYS = (*GENERATED, "maniac_object_accuracy", "maniac_majority_accuracy", *(f"broad_{k}" for k in GENERATED))
+MANIAC = (
+    "maniac_object_accuracy",
+    "maniac_majority_accuracy",
+    "maniac_abstained",
+    "maniac_answered_accuracy",
+    "maniac_argmax_accuracy",
+    "maniac_objects",
+    "maniac_transfer_accuracy",
+    "maniac_object_accuracy_lo",
+    "maniac_object_accuracy_hi",
+    "maniac_majority_accuracy_lo",
+    "maniac_majority_accuracy_hi",
+)
+BUDGETS = ("path_budget", "linear_budget", "rbf_budget")
+KEYS = (*GENERATED, *MANIAC, *(f"broad_{k}" for k in GENERATED), *BUDGETS)
+BOOTSTRAP = 2000
+
+
+def interval(groups: list[Any], hits: list[float], seed: int = 0) -> tuple[float, float]:
+    """95 % interval of the accuracy by a bootstrap over groups (scenes, demonstrations):
+    objects of one group are resampled together, as they are not independent."""
+    by: dict[Any, list[float]] = {}
+    for g, h in zip(groups, hits, strict=True):
+        by.setdefault(g, []).append(float(h))
+    sums = np.array([sum(v) for v in by.values()])
+    counts = np.array([len(v) for v in by.values()])
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(sums), (BOOTSTRAP, len(sums)))
+    acc = sums[draws].sum(1) / counts[draws].sum(1)
+    lo, hi = np.quantile(acc, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def argmax_classes(model: AffordanceModel, scene: SceneCurves) -> list[str]:
+    """Each object's class without the CRF: every pair's most probable pair class votes for
+    both its classes (an unordered pair says not which is which), the hand curve's for its one;
+    ties go to the larger summed pair probability. Independent per-pair decisions."""
+    pair, unary, _ = model.potentials(scene)
+    n = len(scene.objects)
+    out = []
+    for i in range(n):
+        votes, mass = np.zeros(len(CLASSES)), np.zeros(len(CLASSES))
+        for j in range(n):
+            if j != i and not np.allclose(pair[i, j], pair[i, j].flat[0]):  # a curve was classified
+                a, b = np.unravel_index(int(np.argmax(pair[i, j])), pair[i, j].shape)
+                votes[[a, b]] += 1
+                mass += pair[i, j].sum(1)
+        if not np.allclose(unary[i], unary[i, 0]):
+            votes[int(np.argmax(unary[i]))] += 1
+            mass += unary[i]
+        best = np.flatnonzero(votes == votes.max())
+        out.append(CLASSES[int(best[np.argmax(mass[best])])])
+    return out
+
+
+def per_object(model: AffordanceModel, test: list[SceneCurves]) -> tuple[list[int], list[bool], list[bool]]:
+    """(scene index, CRF right, argmax right) per labelled object."""
+    groups, crf_hits, argmax_hits = [], [], []
+    for k, (scene, out) in enumerate(zip(test, model.predict(test), strict=True)):
+        labels = default_labels(scene)
+        for o, cls in zip(out["objects"], argmax_classes(model, scene), strict=True):
+            if labels.get(o["id"]) in CLASSES:
+                groups.append(k)
+                crf_hits.append(o["class"] == labels[o["id"]])
+                argmax_hits.append(cls == labels[o["id"]])
+    return groups, crf_hits, argmax_hits
 
 
 def scenes(first: int, n: int, variety: str, label: str) -> list[SceneCurves]:
@@ -81,9 +176,14 @@ def generated(quick: bool, variety: str) -> dict[str, float]:
         f"[{variety}] path kernel on curves as they are: {model.pairs_.params_}, classes {dict(Counter(te_y))}",
         file=sys.stderr,
     )
+    groups, crf_hits, argmax_hits = per_object(model, test)
+    out["object_accuracy_lo"], out["object_accuracy_hi"] = interval(groups, crf_hits)
+    out["argmax_object_accuracy"] = float(np.mean(argmax_hits))
+    out["crf_vs_argmax"] = out["object_accuracy"] - out["argmax_object_accuracy"]
     flat = AffordanceModel(kernel="path", hand_node=False, grid=grid).fit(train)
+    out["no_hand_object_accuracy"] = flat.score(test)
     print(
-        f"[{variety}] object accuracy without the hand node (the paper's graph): {flat.score(test):.3f}",
+        f"[{variety}] object accuracy without the hand node (the paper's graph): {out['no_hand_object_accuracy']:.3f}",
         file=sys.stderr,
     )
     tr_r = [resampled(c, LENGTH) for c in tr_c]
@@ -99,54 +199,39 @@ def generated(quick: bool, variety: str) -> dict[str, float]:
 
 
 def maniac(quick: bool) -> dict[str, float]:
-    demos = demo_dirs()
-    if not demos:
-        print("MANIAC training split not found (../shared/data/maniac/training)", file=sys.stderr)
-        return {"maniac_object_accuracy": float("nan")}
-    by_action: dict[str, list[Path]] = defaultdict(list)
-    for d in demos:
-        by_action[d.parent.name].append(d)
-    per = 5 if quick else 10
-    folds = 5
-    chosen = {a: ds[:per] for a, ds in sorted(by_action.items())}
-    data = {
-        d: scene_curves(parse_memory(memory_doc(d)))
-        for ds in chosen.values()
-        for d in tqdm(ds, desc="maniac", file=sys.stderr)
-    }
-    hits, total, majority = 0, 0, 0
-    per_label: dict[str, Counter] = defaultdict(Counter)
-    per_action: dict[str, Counter] = defaultdict(Counter)
-    action_of = {d: a for a, ds in chosen.items() for d in ds}
-    for k in range(folds):
-        test = [d for ds in chosen.values() for i, d in enumerate(ds) if i % folds == k]
-        train = [d for ds in chosen.values() for i, d in enumerate(ds) if i % folds != k]
-        model = AffordanceModel(kernel="path", grid="small" if quick else "full").fit([data[d] for d in train])
-        seen = Counter(c for d in train for c in default_labels(data[d]).values() if c in CLASSES)
-        common = seen.most_common(1)[0][0]  # the baseline: every object the training folds' most common class
-        for d, out in zip(test, model.predict([data[d] for d in test]), strict=True):
-            for o in out["objects"]:
-                if o["expected"] in CLASSES:
-                    total += 1
-                    hits += o["class"] == o["expected"]
-                    majority += common == o["expected"]
-                    per_label[str(o["type"])][o["class"]] += 1
-                    per_action[action_of[d]][o["class"] == o["expected"]] += 1
-    print("MANIAC cross-validated, predicted classes per label:", file=sys.stderr)
-    for label, counts in sorted(per_label.items()):
-        print(f"  {label:>10}: {dict(counts)}", file=sys.stderr)
-    print("MANIAC cross-validated object accuracy per action:", file=sys.stderr)
-    for action, c in sorted(per_action.items()):
-        print(f"  {action:>16}: {c[True] / max(1, c[True] + c[False]):.2f} of {c[True] + c[False]}", file=sys.stderr)
-    out = {"maniac_object_accuracy": hits / total if total else float("nan")}
-    if total:
-        print(f"MANIAC majority-class baseline (same folds): {majority / total:.3f}", file=sys.stderr)
-        out["maniac_majority_accuracy"] = majority / total
-    doc = shipped_doc()
+    """The role model cross-validated by demonstration on the shared MANIAC split (the shipped
+    default's recipe), the majority baseline of the same folds, and the shipped kitchen curve
+    model applied unchanged (`maniac_transfer_accuracy`: its argmax, abstentions aside)."""
+    paths = demo_paths(ROOT)
+    if not paths:
+        print(f"MANIAC training split not found ({ROOT})", file=sys.stderr)
+        return {}
+    t0 = time.perf_counter()
+    scenes = [demo_scene(p) for p in tqdm(paths, desc="maniac roles", file=sys.stderr)]
+    cv = evaluate(scenes, folds=3 if quick else 5, n_trees=40 if quick else N_TREES)
+    print(
+        f"MANIAC role model, cross-validated by demonstration ({time.perf_counter() - t0:.1f} s): {cv}", file=sys.stderr
+    )
+    out = {f"maniac_{k}": float(v) for k, v in cv.items() if k not in ("thresholds", "folds", "objects", "records")}
+    demos = [r[0] for r in cv["records"]]
+    out["maniac_object_accuracy_lo"], out["maniac_object_accuracy_hi"] = interval(demos, [r[1] for r in cv["records"]])
+    out["maniac_majority_accuracy_lo"], out["maniac_majority_accuracy_hi"] = interval(
+        demos, [r[2] for r in cv["records"]]
+    )
+    out["maniac_objects"] = float(cv["objects"])
+    doc = shipped_doc("kitchen")
     if doc is not None:
-        shipped = AffordanceModel.from_state(doc["state"])
-        acc = shipped.score(list(data.values()))
-        print(f"shipped kitchen model on MANIAC unchanged (no MANIAC training): {acc:.3f}", file=sys.stderr)
+        kitchen_model = AffordanceModel.from_state(doc["state"])
+        step = 4 if quick else 1
+        memories = [parse_memory(import_maniac(p.read_bytes(), str(p.relative_to(ROOT)))) for p in paths[::step]]
+        hits = total = 0
+        for out_ in kitchen_model.predict(memories):
+            for o in out_["objects"]:
+                if kind_class(o["type"]) is not None:
+                    total += 1
+                    hits += o["class"] == kind_class(o["type"])
+        acc = hits / total if total else float("nan")
+        print(f"shipped kitchen model on MANIAC unchanged (argmax, {total} objects): {acc:.3f}", file=sys.stderr)
         out["maniac_transfer_accuracy"] = acc
     return out
 
@@ -160,6 +245,9 @@ def main() -> None:
     figures = generated(args.quick, "paper")
     figures.update({f"broad_{k}": v for k, v in generated(args.quick, "broad").items()})
     figures.update(maniac(args.quick))
+    grid = "small" if args.quick else "full"
+    for kernel in ("path", "linear", "rbf"):  # settings each kernel's CV chooses among
+        figures[f"{kernel}_budget"] = float(len(PairClassifier(kernel, grid=grid)._grid()))
     figures["total_s"] = time.perf_counter() - t0
     for k, v in figures.items():
         print(f"{k:>24}: {v:.4g}", file=sys.stderr)

@@ -189,7 +189,7 @@ def test_affordance_models_are_owned_like_memories(store: Store) -> None:
         r = c.get(f"/memories/{ids[0]}/affordances", params={"model": "ka"}, headers=people.limited)
         assert r.status_code == 200 and r.json()["model"] == "ka"
         # the shipped default model is everyone's
-        assert c.get(f"/memories/{public}/affordances", headers=people.a_reader).json()["model"] == "kitchen"
+        assert c.get(f"/memories/{public}/affordances", headers=people.a_reader).json()["model"] == "maniac"
 
 
 def test_models_stored_before_owners_get_the_owner_of_their_memories(url: str, store: Store) -> None:
