@@ -11,7 +11,9 @@ Sources (public KnowRob repository, github.com/knowrob/knowrob):
   over `force_dynamics:SupportingContact` / `EffectorContact` and `motions:GraspingMotion` /
   `ReleasingMotion`): its PickingUp case grasps an object that still rests on the table when
   the tokens end — the hand contact and the support both still going on, an **open grasp** — and
-  its GraspLift case is the same grasp followed by the lift-off.
+  its GraspLift case is the same grasp followed by the lift-off. The current parser's PickingUp
+  needs the support to end (the `Lifting_WF0` step) and declares "not PickingUp" `[fail]`, so
+  the open grasp is ported as a Grasping only: nothing left its support, so nothing was lifted.
 
 A token `tok(T, -(X), Objs)` starts state or process X at T, `tok(T, +(X), Objs)` ends it.
 Ported as a memory: `Touching` / `EffectorContact` (hand–object) and `Supporting` /
@@ -24,8 +26,8 @@ KnowRob's tasks in this code base's vocabulary: `Placing` is `Placing`, `PickPla
 `PickAndPlace`, `PickingUp` (Grasping, then Lifting: the support lost while touching) and the old
 `GraspLift` are `PickingUp` — the TBox class of the `lift` rule's `Lifting` (grasp to lift-off,
 aligned to SOMA:PickingUp). The old `PickingUp` (a grasp of an object resting on its support)
-is the grasp still going on at the end: an open `Grasping` and the pick-up it starts, both with
-`end: null` and `open: true`. One difference is by design and asserted here: KnowRob's Grasping is
+is the grasp still going on at the end: an open `Grasping` (`end: null`, `open: true`) and no
+pick-up — Lifting, PickingUp and PickAndPlace need the support to end while held. One difference is by design and asserted here: KnowRob's Grasping is
 the grasp *motion* (it needs a GraspMotion); ours is the hold (the `GraspingSomething` sense:
 hand and object in contact while the object moves with the hand), so the Placing case also
 derives the hold that ends in the placing.
@@ -206,15 +208,44 @@ def test_pick_place_twice():
 
 
 def test_earlier_picking_up_is_an_open_grasp_of_a_resting_object():
-    """detect_activity(PickingUp), earlier revision: [_, action(PickingUp, _, _)] with the hand
-    contact and the support both going on when the tokens end. The grasp is derived, open, and
-    so is the pick-up it starts."""
+    """detect_activity(PickingUp), earlier revision, with the hand contact and the support both
+    going on when the tokens end: the grasp is derived, open, and nothing more — the object
+    never left the table, so no Lifting, no PickingUp, no PickAndPlace (the current parser's
+    PickingUp needs the support to end)."""
     acts = activities(OPEN_GRASP)
     (grasp,) = of(acts, "Grasping")
     assert grasp["start"] == 3.0 and grasp["end"] is None and grasp["open"] is True
-    (pick,) = of(acts, "PickingUp")
-    assert pick["start"] == 3.0 and pick["end"] is None and pick["open"] is True
+    assert of(acts, "Lifting") == [] and of(acts, "PickingUp") == []
     assert of(acts, "PickAndPlace") == [] and of(acts, "Placing") == []
+    assert [a["type"] for a in acts if a["object_acted_on"] == OBJECT] == ["Grasping"]
+
+
+#: a hand touches a cup at 3 s; the cup stays on the table until the memory ends at 20 s.
+TOUCH_NEVER_LIFTED = [
+    (0.0, "-", "Supporting", S),
+    (3.0, "-", "Touching", H),
+    (19.0, "-", "GraspMotion", [HAND]),
+    (20.0, "+", "GraspMotion", [HAND]),
+]
+
+
+@pytest.mark.parametrize("stream", [True, False])
+def test_a_grasp_that_never_lifts_is_no_lift(stream):
+    """An open hold of an object resting on its support to the memory's end is an open Grasping
+    only: no rule may derive a Lifting / PickingUp / PickAndPlace without a lift-off."""
+    tokens = TOUCH_NEVER_LIFTED if stream else [t for t in TOUCH_NEVER_LIFTED if t[2] in STATES]
+    acts = activities(tokens)
+    assert [(a["type"], a["start"], a["end"], a["open"]) for a in acts] == [("Grasping", 3.0, None, True)]
+
+
+@pytest.mark.parametrize("tokens", [PICKING_UP, GRASP_LIFT], ids=["PickingUp", "GraspLift"])
+def test_pick_up_ends_at_the_lift_off_while_held(tokens):
+    """Where a pick-up is derived, its lift-off (the support's end) is inside the hold."""
+    acts = activities(tokens)
+    (pick,) = of(acts, "PickingUp")
+    (grasp,) = of(acts, "Grasping")
+    lift_off = next(t for t, sign, cls, _ in tokens if sign == "+" and cls in {"Supporting", "SupportingContact"})
+    assert grasp["start"] <= pick["end"] == lift_off and pick["open"] is False
 
 
 def test_earlier_grasp_lift_closes_the_pick_up():

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import heapq
 import math
-from bisect import bisect_right
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, cast
@@ -23,7 +22,6 @@ from parsers.force.events import Event, EventIndex
 from parsers.force.intervals import IntervalIndex
 from parsers.force.kinds import Kinds
 from parsers.force.rules import MOTION_EXPECTS, RULES, Expects, Part, Rule
-from parsers.force.support import merged_cover, support_intervals
 from parsers.force.tooluse import flip, not_flipped, tool_work
 
 #: what a rule binds and reads: an event, a situation, a motion, an activity, an extra's keys
@@ -68,17 +66,8 @@ class Context:
         self._activity_spans: IntervalIndex[None] | None = None
         self._expected: Expectations | None = None
         self._motion_ids = {m["id"] for m in motions}
-        self._support_cover: dict[str, tuple[list[float], list[float]]] | None = None
         self._contact_index: dict[str, IntervalIndex[Item]] = {}
         self._carrying_index: dict[str, IntervalIndex[Item]] = {}
-
-    def support_cover(self, obj: str) -> tuple[list[float], list[float]]:
-        """When `obj` rests on supporting surfaces (`support.merged_cover`; built on first use)."""
-        if self._support_cover is None:
-            self._support_cover = {
-                o: merged_cover(ss) for o, ss in support_intervals(self.situations, self.kinds).items()
-            }
-        return self._support_cover.get(obj, ([], []))
 
     def items_of(self, kind: str, types: tuple[str, ...]) -> list[Item]:
         """Items of a kind whose type is one of `types` or below, by start (cached: every
@@ -508,17 +497,6 @@ def _reaches(b: Binding, ctx: Context) -> bool:
     return bool(contacts[0][1] == target)
 
 
-def _open_on_support(b: Binding, ctx: Context) -> bool:
-    """The motion is still going on at the memory's end and its object rests, from before the
-    motion's start to the end, on a support (the grasp of a resting object, not yet lifted)."""
-    m = b["s"]
-    if m["end"] is not None or not m.get("carried"):
-        return False
-    starts, ends = ctx.support_cover(m["carried"])
-    i = bisect_right(starts, m["start"]) - 1
-    return i >= 0 and ends[i] == INF
-
-
 def _during_activity(b: Binding, ctx: Context) -> bool:
     """The contact happens while some (non-collision) activity is going on."""
     t: float = b["s"]["time"]
@@ -532,7 +510,6 @@ def _unexpected(b: Binding, ctx: Context) -> bool:
 
 CHECKS: dict[str, Callable[[Binding, Context], bool]] = {
     "not_flipped": not_flipped,
-    "open_on_support": _open_on_support,
     "fluid_reaches_target": _reaches,
     "fluid_misses_target": lambda b, ctx: not _reaches(b, ctx),
     "during_activity": _during_activity,

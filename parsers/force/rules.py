@@ -168,15 +168,6 @@ RULES: tuple[Rule, ...] = (
         doc="The carried object loses support during the motion: from its start to lift-off.",
     ),
     on_carrying(
-        name="lift-started",
-        produces="Lifting",
-        anchor_checks=("open_on_support",),
-        span=("s",),
-        expects=HELD,
-        doc="A hold still going on when the memory ends, of an object that rests on its support "
-        "from before the hold to the end: the pick-up the grasp starts (open end).",
-    ),
-    on_carrying(
         name="place",
         produces="Placing",
         parts=(gains_support("ev2", ("ev2", "within", "s"), prefer="latest"),),
