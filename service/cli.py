@@ -33,6 +33,21 @@ StoreOpt = Annotated[
     typer.Option("--store", help="store URL or directory (default: $ROBOMEMORY_STORE, else $ROBOMEMORY_DATA or ./var)"),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="print JSON on stdout instead of text")]
+TimeOffsetOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--time-offset",
+        help="seconds added to every pose time of the tf dump or bag given with a log, so that clocks that "
+        "never overlap meet (without it such a pair is rejected, naming both spans)",
+    ),
+]
+AllowDisjointOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-disjoint",
+        help="store a narrative and poses (or events and declared times) that never overlap, with a warning",
+    ),
+]
 SAMPLES = Path(__file__).resolve().parents[1] / "memories" / "samples"
 token_app = typer.Typer(help="API tokens: authentication is on as soon as the store holds one.", no_args_is_help=True)
 app.add_typer(token_app, name="token")
@@ -96,11 +111,17 @@ def _progress_bar():
     )
 
 
-def _load_job(store, job: Job, replace: bool, topics: list[str], bar=None) -> str:
+def _clock_options(time_offset: float | None, allow_disjoint: bool) -> dict[str, Any]:
+    """The import's clock options (`memories.importers.clocks`), only those given."""
+    return {k: v for k, v in (("time_offset", time_offset), ("allow_disjoint", allow_disjoint)) if v}
+
+
+def _load_job(store, job: Job, replace: bool, topics: list[str], bar=None, **clock: Any) -> str:
     from service import pipeline
 
     assert job.source is not None
     options: dict[str, Any] = {"topics": topics} if topics else {}
+    options.update(clock if job.source.formats else {})
     if bar is None or not job.source.formats:
         return pipeline.ingest_source(store, job.source, replace=replace, **options)
     task = bar.add_task(f"reading {', '.join(p.name for p in job.paths)}", total=None)
@@ -249,6 +270,8 @@ def load(
         list[str] | None, typer.Option("--topic", help="ROS bags: an extra pose topic, TOPIC or TOPIC=FRAME (repeat)")
     ] = None,
     separate: Annotated[bool, typer.Option(help="never join an OWL log and a tf source into one memory")] = False,
+    time_offset: TimeOffsetOpt = None,
+    allow_disjoint: AllowDisjointOpt = False,
     store: StoreOpt = None,
     json_out: JsonOpt = False,
 ) -> None:
@@ -276,10 +299,20 @@ def load(
         try:
             if job.error is not None:
                 raise job.error
-            memory_id = _load_job(st, job, replace, topic or [], bar)
-            results.append({"paths": [str(p) for p in group], "id": memory_id, "status": "stored"})
+            memory_id = _load_job(st, job, replace, topic or [], bar, **_clock_options(time_offset, allow_disjoint))
+            warned = ((st.header(memory_id) or {}).get("meta") or {}).get("clock_warnings") or []
+            results.append(
+                {
+                    "paths": [str(p) for p in group],
+                    "id": memory_id,
+                    "status": "stored",
+                    **({"warnings": warned} if warned else {}),
+                }
+            )
             if not json_out:
                 console.print(f"[green]stored[/green] {label} -> {memory_id}", highlight=False)
+                for w in warned:
+                    console.print(f"[yellow]warning[/yellow] {label}: {w}", highlight=False)
         except MemoryExists as exc:
             mid = exc.args[0]
             results.append(
@@ -374,7 +407,7 @@ def list_memories(store: StoreOpt = None, json_out: JsonOpt = False) -> None:
     console.print(f"{total} memories")
 
 
-def _parse_offline(paths: list[Path]):
+def _parse_offline(paths: list[Path], **clock: Any):
     """Validate files without storing them, through the same pipeline as `load`, so `validate`
     accepts exactly what `load` accepts (and names the same id)."""
     from service import pipeline
@@ -388,7 +421,7 @@ def _parse_offline(paths: list[Path]):
     (job,) = jobs
     if job.error is not None:
         raise job.error
-    return pipeline.prepared(job.source)
+    return pipeline.prepared(job.source, **(clock if job.source.formats else {}))
 
 
 def _counts(memory) -> dict[str, int]:
@@ -408,6 +441,8 @@ def validate(
     store: Annotated[
         str | None, typer.Option("--store", help="also say whether the memory's id is stored there already")
     ] = None,
+    time_offset: TimeOffsetOpt = None,
+    allow_disjoint: AllowDisjointOpt = False,
     json_out: JsonOpt = False,
 ) -> None:
     """Check files offline and count what `load` would store. Nothing is stored."""
@@ -420,7 +455,7 @@ def validate(
             typer.echo(f"{missing[0]}: no such file or directory", err=True)
         raise typer.Exit(2)
     try:
-        memory = _parse_offline(files)
+        memory = _parse_offline(files, **_clock_options(time_offset, allow_disjoint))
     except InvalidMemory as exc:
         if json_out:
             _emit({"valid": False, "title": exc.title, "errors": [p.as_dict() for p in exc.problems]})
@@ -430,6 +465,7 @@ def validate(
         raise typer.Exit(1) from None
     counts = _counts(memory)
     stored = _store(store).has_memory(memory.id) if store is not None else None
+    warned = (memory.doc["memory"].get("meta") or {}).get("clock_warnings") or []
     if json_out:
         _emit(
             {
@@ -438,11 +474,14 @@ def validate(
                 "name": memory.doc["memory"]["name"],
                 "counts": counts,
                 **({"stored": stored} if stored is not None else {}),
+                **({"warnings": warned} if warned else {}),
             }
         )
         return
     summary = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in counts.items()) or "nothing"
     typer.echo(f"{label}: valid, would import {summary} (items: {sum(counts.values())})")
+    for w in warned:
+        typer.echo(f"{label}: warning: {w}")
     if stored is not None:
         typer.echo(f"{label}: memory {memory.id!r} {'is stored already (load --replace)' if stored else 'is new'}")
 

@@ -22,7 +22,7 @@ import numpy as np
 import parsers
 from core.model import Memory
 from memories.export import to_v1
-from memories.importers import Part, Source, as_bytes, content_id, get_importer, parts, source
+from memories.importers import Part, Source, as_bytes, clocks, content_id, get_importer, parts, source
 from memories.importers.xml_safety import screen_xml
 from memories.store.base import Access, ConcurrentWrite, MemoryExists, MemoryNotFound, Store
 from memories.validation import InvalidMemory, Limits, Violation, loads, parse_memory
@@ -73,16 +73,24 @@ def imported(
     files: Mapping[str, Part],
     name: str | None = None,
     limits: Limits | None = None,
+    *,
+    time_offset: float | None = None,
+    allow_disjoint: bool = False,
     **options: Any,
 ) -> Memory:
     """A validated memory from foreign files, every part used (or a 422 naming the one no
     importer understood); its id is the content id unless the log has one. `fmt` None: each
     part's importer is found from its name and first bytes. `options` go to the importers that
-    declare them (a bag's `topics`, a `progress` callback)."""
+    declare them (a bag's `topics`, a `progress` callback). The narrative, its poses and its
+    declared span must meet in time (`clocks.meet`: `time_offset` seconds are added to the
+    poses, `allow_disjoint` stores them apart with a warning)."""
     limits = limits or Limits()
     groups = parts.classify(files, fmt)  # UnknownFormat for an unregistered name
     parts.check_joinable(groups)
-    doc, arrays = parts.join({kind: _read(kind, group, name, options, limits) for kind, group in groups.items()})
+    results = {kind: _read(kind, group, name, options, limits) for kind, group in groups.items()}
+    if time_offset is not None:
+        results = clocks.offset(results, time_offset)
+    doc, arrays = clocks.meet(*parts.join(results), allow_disjoint=allow_disjoint, time_offset=time_offset)
     header = doc.get("memory")
     if isinstance(header, dict) and not header.get("id"):
         header["id"] = content_id(_identifying(groups))
@@ -181,9 +189,9 @@ def ingest_path(store: Store, path: str | Path, *, replace: bool = False, **opti
     return ingest_source(store, source(path), replace=replace, **options)
 
 
-def check_path(path: str | Path) -> Memory:
+def check_path(path: str | Path, **options: Any) -> Memory:
     """`robomemory validate PATH`: the memory `ingest_path` would store, without storing it."""
-    return prepared(source(path))
+    return prepared(source(path), **options)
 
 
 def ingest_geometry(

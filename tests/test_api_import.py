@@ -112,10 +112,16 @@ def test_owl_log_with_its_bag_is_one_memory_over_multipart_and_cli(client, tmp_p
 def test_owl_log_with_a_tf_dump(client, shared_data):
     tf = need(shared_data / "knowrob_tf" / "NEEM_1" / "tf" / "roslog" / "tf.bson").read_bytes()
     owl = need(CRAM).read_bytes()
-    r = client.post("/memories/import", files=[("a", ("cram_log.owl", owl)), ("b", ("tf.bson", tf))])
+    # a 2014 log and a 2024 dump never meet in time: stored only when asked (tests/test_import_clocks.py)
+    r = client.post(
+        "/memories/import",
+        params={"allow_disjoint": True},
+        files=[("a", ("cram_log.owl", owl)), ("b", ("tf.bson", tf))],
+    )
     assert r.status_code == 201, r.text
     head = client.get(f"/memories/{r.json()['id']}").json()
     assert head["counts"]["actions"] > 0 and "SK_GenesisRightHand" in head["frames"]
+    assert "9.8 years apart" in head["meta"]["clock_warnings"][0]
 
 
 def test_html_and_garbage_are_never_stored(client):

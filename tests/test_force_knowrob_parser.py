@@ -27,10 +27,11 @@ KnowRob's tasks in this code base's vocabulary: `Placing` is `Placing`, `PickPla
 `GraspLift` are `PickingUp` — the TBox class of the `lift` rule's `Lifting` (grasp to lift-off,
 aligned to SOMA:PickingUp). The old `PickingUp` (a grasp of an object resting on its support)
 is the grasp still going on at the end: an open `Grasping` (`end: null`, `open: true`) and no
-pick-up — Lifting, PickingUp and PickAndPlace need the support to end while held. One difference is by design and asserted here: KnowRob's Grasping is
-the grasp *motion* (it needs a GraspMotion); ours is the hold (the `GraspingSomething` sense:
-hand and object in contact while the object moves with the hand), so the Placing case also
-derives the hold that ends in the placing.
+pick-up — Lifting, PickingUp and PickAndPlace need the support to end while held. One
+difference is by design and asserted here: KnowRob's Grasping is the grasp *motion* (it needs a
+GraspMotion); ours is the hold (the `GraspingSomething` sense: hand and object in contact while
+the object moves with the hand), so the Placing case also derives the hold that ends in the
+placing.
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ from rdflib.namespace import OWL, RDF, RDFS
 
 from core.iri import local_name
 from core.model import FORMAT
-from memories.importers import Imported, Importer, Part, as_bytes
+from memories.importers import Imported, Importer, Part, as_bytes, clocks
 from memories.importers.action_classes import PERFORM_CONSTRUCTS, action_class, role_of
 from memories.importers.log_metadata import FILE_NAME, header_facts, is_metadata, read_metadata
 from memories.importers.statements import Statements, action_status
@@ -667,11 +667,9 @@ def import_knowrob_owl(
         if any(is_a(t, "PhysicalObject") for t in G.types.get(s, ())) or G.all(s, "designator"):
             ctx.object_id(s)
     actions, failure_counts = _actions(ctx)
-    lo, hi = facts.get("start"), facts.get("end")
-    if lo is None or hi is None:
-        recorded = [t for t in ctx.time.values() if t is not None]
-        lo = min(recorded, default=None) if lo is None else lo
-        hi = max(recorded, default=None) if hi is None else hi
+    recorded = [t for t in ctx.time.values() if t is not None]
+    recorded += [t for s in G.types for p in ("startTime", "endTime") if (t := ctx.t(s, p)) is not None]
+    lo, hi = clocks.episode_bounds(facts.get("start"), facts.get("end"), recorded)
     contacts = _contact_events(ctx, hi)
     flows, flow_notes = _flow_events(ctx, contacts)
     annotations = [_annotation(ctx, s) for s in ctx.roles["annotation"]] + flow_notes
@@ -684,6 +682,9 @@ def import_knowrob_owl(
     start, end = min([start, *times]), max([end, *times])
     header = _header(ctx, facts, name, start, end)
     header["meta"]["failure_counts"] = dict(sorted(failure_counts.items()))
+    declared = {k: facts[k] for k in ("start", "end") if facts.get(k) is not None}
+    if declared:  # what the log says its times are: `clocks.meet` checks the events against it
+        header["meta"]["declared_span"] = declared
     actions = [a for a in actions if a["start"] is not None]
     return {
         "format": FORMAT,

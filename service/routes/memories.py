@@ -111,8 +111,10 @@ IMPORT_DOC = """Import foreign recordings as one memory. The body is the file it
 `.db3`/`.mcap` files, a single `.mcap`, or a zip/tar of the folder), a KnowRob/CRAM OWL log (with
 the `metadata.xml` beside it), a KnowRob 2 mongodump's `tf.bson`/`triples.bson`/`annotations.bson`,
 or an OWL log **with** its tf dump or bag (openEASE's pairing). Every part is used, or the answer is
-a 422 naming the part not understood. The id is the content's sha256 (16 hex digits): the same bytes
-import twice as a 409."""
+a 422 naming the part not understood. A narrative and poses whose times never overlap (a 2014 log with
+a 2024 tf dump) are a 422 naming both spans and the gap, unless `time_offset` (seconds added to the
+poses) makes them meet or `allow_disjoint=true` stores them apart with a warning. The id is the
+content's sha256 (16 hex digits): the same bytes import twice as a 409."""
 
 
 @router.post(
@@ -137,10 +139,26 @@ async def import_memory(
         ),
     ] = None,
     visibility: Visibility = None,
+    time_offset: Annotated[
+        float | None,
+        Query(
+            description="seconds added to every pose time of the tf dump or bag, so that a narrative and "
+            "poses recorded on different clocks meet (without it, spans that do not overlap are a 422)",
+            allow_inf_nan=False,
+        ),
+    ] = None,
+    allow_disjoint: Annotated[
+        bool,
+        Query(
+            description="store a narrative and poses (or events and declared times) that never overlap, "
+            "with a warning in memory.meta.clock_warnings"
+        ),
+    ] = False,
 ) -> JSONResponse:
     if format is not None and format not in IMPORTERS:
         raise _unknown_format(format)
-    options = {"topics": comma_list(topics)} if topics else {}
+    options: dict[str, Any] = {"topics": comma_list(topics)} if topics else {}
+    options.update(time_offset=time_offset, allow_disjoint=allow_disjoint)
     async with spooled_parts(request, filename) as files:
         if not files:
             nothing = "nothing to import: send the file as the body or as multipart parts"
