@@ -408,9 +408,19 @@ def timeline_item(kind: str, item: dict[str, Any]) -> dict[str, Any]:
     if kind == "actions":
         out["failures"] = [{k: f.get(k) for k in ("id", "type", "time", "handler")} for f in item.get("failures") or ()]
         out["participants"] = [p.get("object") for p in item.get("participants") or ()]
-        for key in ("task", "goal"):
+        for key in ("task", "goal", "label", "comment"):
             if item.get(key):
                 out[key] = item[key]
+    return out
+
+
+def entity_labels(store: Store, memory_id: str) -> dict[str, dict[str, str]]:
+    """Object id -> its `label` / `comment` (a NEEM's annotation triples, `importers.entity_labels`)."""
+    out = {}
+    for o in store.items(memory_id, "objects"):
+        said = {k: str(o[k]) for k in ("label", "comment") if o.get(k)}
+        if said:
+            out[str(o["id"])] = said
     return out
 
 
@@ -418,6 +428,7 @@ def timeline(store: Store, memory_id: str) -> dict[str, Any]:
     """Every interval-bearing kind of one memory, trimmed for drawing, and which actions have an ESEC."""
     out: dict[str, Any] = {k: [timeline_item(k, i) for i in store.items(memory_id, k)] for k in TIMELINE_KINDS}
     out["esec_actions"] = sorted({e["action"] for e in store.items(memory_id, "esec") if e.get("action")})
+    out["object_labels"] = entity_labels(store, memory_id)
     return out
 
 

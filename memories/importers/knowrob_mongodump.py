@@ -10,7 +10,10 @@ off unit length by rounding are normalised, anything further off is rejected, ne
 `triples.bson` holds `{s, p, o | v, graph, scope}` statements. DUL/SOMA actions become v1
 actions: type from the executed task's rdf:type, time from the time interval's begin/end,
 participants, parent from `dul:hasConstituent`/`soma:hasPhase`, failures if stated.
-`annotations.bson` documents are kept as v1 annotations.
+`annotations.bson`: KnowRob's annotation triples (`{s, p, v}`: rdfs:label, rdfs:comment,
+SOMA:symbol of entities) become labels and comments of the items and types they name
+(`entity_labels`), never episodic annotations; documents with a time of their own are kept as v1
+annotations.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import numpy as np
 
 from core.iri import local_name
 from core.model import FORMAT
-from memories.importers import Imported, Importer
+from memories.importers import Imported, Importer, entity_labels
 from memories.importers.statements import Statements, action_status
 from memories.validation import InvalidMemory, Violation
 
@@ -437,9 +440,10 @@ def import_files(files: Mapping[str, bytes], name: str | None = None) -> Importe
         prefix = f"tf/{i}"
         arrays.update({f"{prefix}/t": s.t, f"{prefix}/position": s.position, f"{prefix}/orientation": s.orientation})
         poses.append({"frame": s.frame, "parent": s.parent, "npz": prefix})
-    annotations = annotation_items(
-        [d for _, docs in by_kind["annotations"] for d in docs], start, end, {o["id"] for o in objects}
-    )
+    notes = [d for _, docs in by_kind["annotations"] for d in docs]
+    # only notes with a time of their own are about the episode; KnowRob's are labels of entities
+    episodic = [d for d in notes if entity_labels.is_episodic(d)]
+    annotations = annotation_items(episodic, start, end, {o["id"] for o in objects})
     meta = {
         "source": "knowrob-mongodump",
         "files": sorted(p for kind in by_kind.values() for p, _ in kind),
@@ -463,6 +467,8 @@ def import_files(files: Mapping[str, bytes], name: str | None = None) -> Importe
         "annotations": annotations,
         "poses": poses,
     }
+    if notes:
+        entity_labels.apply(doc, notes)
     return doc, arrays
 
 

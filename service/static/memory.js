@@ -186,10 +186,15 @@
     selectedId = id;
     tree.select(id, scroll);
     if (scroll) document.getElementById(`action-${id}`)?.scrollIntoView({ block: "center" });
+    // labels and comments a NEEM's annotations collection gives entities (never episodic annotations)
+    const named = data.object_labels || {};
+    const typeLabel = ((head.meta || {}).type_labels || {})[a.type] || {};
     const rows = [
-      ["Action", `${a.id} (${a.type})`], ["Status", `${(STATUS[a.status] || STATUS.succeeded).icon} ${a.status || "–"}`],
+      ["Action", `${a.id} (${a.type}${typeLabel.label ? `: ${typeLabel.label}` : ""})`],
+      ["Label", a.label], ["Comment", a.comment],
+      ["Status", `${(STATUS[a.status] || STATUS.succeeded).icon} ${a.status || "–"}`],
       ["Time", `${fmtRel(a.start)} – ${fmtRel(a.end)}`], ["Task", a.task], ["Goal", a.goal],
-      ["Participants", (a.participants || []).join(", ")],
+      ["Participants", (a.participants || []).map((p) => (named[p] && named[p].label ? `${p} (${named[p].label})` : p)).join(", ")],
       ["Failures", (a.failures || []).map((f) => `${f.type} at ${fmtRel(f.time)}${f.handler ? ` → ${f.handler}` : ""}`).join("; ")],
     ].filter(([, v]) => v);
     document.getElementById("selected").replaceChildren(RM.el("table", { class: "list", "data-action": id },
