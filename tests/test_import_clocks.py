@@ -326,3 +326,23 @@ def test_a_shared_pancake_log_under_a_unix_time_start(client):
     assert "clock_warnings" not in heads[0]["meta"] and len(heads[1]["meta"]["clock_warnings"]) == 1
     grasps = [client.get(f"/memories/{i}/activities", params={"type": "Grasping"}).json()["items"] for i in ids]
     assert [(a["start"], a["end"]) for a in grasps[0]] == [(a["start"], a["end"]) for a in grasps[1]] != []
+
+
+def test_a_neem_whose_triples_and_tf_never_meet(client):
+    """One mongodump: its actions (triples) in 2024, its tf a day later; the same rule."""
+    from tests.test_import_mongodump import dump, tf, triples
+
+    late = [tf("cup", "map", 86400.0), tf("cup", "map", 86402.0)]
+    files = [("tf", ("neem/tf.bson", dump(late))), ("triples", ("neem/triples.bson", dump(triples())))]
+    (error,) = problem(client.post(IMPORT, files=files))["errors"]
+    assert error["pointer"] == "/poses" and error["detail"].endswith("or allow_disjoint=true)")
+    assert re.match(
+        r"narrative 2024-01-24 10:00:00–10:00:01 UTC, poses 2024-01-25 10:00:00–10:00:02 UTC: 24\.0 hours apart",
+        error["detail"],
+    )
+    r = client.post(IMPORT, params={"time_offset": -86400.0}, files=files)
+    assert r.status_code == 201, r.text
+    head = client.get(f"/memories/{r.json()['id']}").json()
+    assert head["end"] - head["start"] == pytest.approx(2.0)  # the tf's two seconds, now over the actions
+    pose = client.get(f"/memories/{head['id']}/pose", params={"frame": "cup", "at": head["start"] + 1.0})
+    assert pose.status_code == 200, pose.text
