@@ -54,7 +54,7 @@ def test_annotation_triples_are_labels_of_entities_not_episodic_annotations():
     doc, arrays = import_files(neem(ontology_notes(n_filler=3137)))  # 3,147 documents, as in a real dump
     assert doc["annotations"] == []
     (cup,) = doc["objects"]
-    assert (cup["label"], cup["annotations"]) == ("the blue cup", {"label": ["Tasse"]})
+    assert (cup["label"], cup["other_labels"]) == ("the blue cup", {"label": ["Tasse"]})
     acts = {a["id"]: a for a in doc["actions"]}
     assert acts["Act_1"]["comment"] == "first pick-up of the day" and "label" not in acts["Act_2"]
     types = doc["memory"]["meta"]["type_labels"]

@@ -9,7 +9,7 @@ as a key of what it names:
 
 * an object or action of the memory whose `iri` is the subject (or, without an `iri`, whose id is
   the subject's local name) gets `label` / `comment` / `symbol` (`PROPERTIES`; the first value of
-  each, others kept under `annotations`);
+  each, others kept under `other_labels`);
 * a class the memory's objects or actions are typed with gets the same keys in
   `memory.meta.type_labels[<class>]`;
 * the rest (the ontology's other classes and properties) is counted, not stored:
@@ -72,7 +72,7 @@ def triples(docs: Iterable[Mapping[str, Any]]) -> list[Triple]:
 
 
 def _keys(found: list[tuple[str, str]]) -> dict[str, Any]:
-    """Property values of one entity as its keys: the first of each, any other under `annotations`."""
+    """Property values of one entity as its keys: the first of each, any other under `other_labels`."""
     keys: dict[str, Any] = {}
     extra: dict[str, list[str]] = {}
     for prop, text in found:
@@ -82,7 +82,7 @@ def _keys(found: list[tuple[str, str]]) -> dict[str, Any]:
         else:
             extra.setdefault(key or prop, []).append(text)
     if extra:
-        keys["annotations"] = extra
+        keys["other_labels"] = extra
     return keys
 
 
