@@ -73,8 +73,9 @@ class Span:
         return Span(self.start + offset, self.end + offset)
 
 
-def span_of(times: Iterable[float | None]) -> Span | None:
-    ts = [float(t) for t in times if isinstance(t, int | float) and not isinstance(t, bool)]
+def span_of(times: Iterable[Any]) -> Span | None:
+    """The span of the finite numbers among `times` (None: there are none)."""
+    ts = [float(t) for t in times if isinstance(t, int | float) and not isinstance(t, bool) and np.isfinite(t)]
     return Span(min(ts), max(ts)) if ts else None
 
 
@@ -88,23 +89,36 @@ def hull(*spans: Span | None) -> Span | None:
 
 def narrative_span(doc: Mapping[str, Any]) -> Span | None:
     """Events, actions (and their failures), motions, reasoning and annotations of the episode."""
-    times: list[Any] = [e.get("time") for e in doc.get("events") or []]
-    for a in doc.get("actions") or []:
+    times: list[Any] = [e.get("time") for e in _items(doc, "events")]
+    for a in _items(doc, "actions"):
         times += [a.get("start"), a.get("end")]
-        times += [f.get("time") for f in a.get("failures") or [] if isinstance(f, Mapping)]
+        failures = a.get("failures")
+        times += [f.get("time") for f in failures if isinstance(f, Mapping)] if isinstance(failures, list) else []
     for kind in ("motions", "reasoning", "annotations"):
-        for item in doc.get(kind) or []:
+        for item in _items(doc, kind):
             times += [item.get("start"), item.get("end")]
     return span_of(times)
 
 
-def _pose_times(entry: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> np.ndarray | None:
-    if entry.get("npz"):
-        t = arrays.get(f"{entry['npz']}/t")
-        return None if t is None else np.asarray(t, dtype=float)
-    if entry.get("t"):
-        return np.asarray(entry["t"], dtype=float)
-    return None
+def _items(doc: Mapping[str, Any], kind: str) -> list[Mapping[str, Any]]:
+    """The mappings of a kind (anything else is validation's to report, not this check's)."""
+    items = doc.get(kind)
+    return [i for i in items if isinstance(i, Mapping)] if isinstance(items, list) else []
+
+
+def _pose_times(entry: Any, arrays: Mapping[str, np.ndarray]) -> np.ndarray | None:
+    """An entry's sample times (None when it has none, or none that are numbers: validation,
+    which runs next, says what is wrong with them)."""
+    if not isinstance(entry, Mapping):
+        return None
+    t = arrays.get(f"{entry['npz']}/t") if entry.get("npz") else entry.get("t")
+    if t is None:
+        return None
+    try:
+        times = np.asarray(t, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return None
+    return times if times.size and np.isfinite(times).all() else None
 
 
 def pose_span(doc: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Span | None:
@@ -112,7 +126,7 @@ def pose_span(doc: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Span 
     lo, hi = np.inf, -np.inf
     for entry in doc.get("poses") or []:
         t = _pose_times(entry, arrays)
-        if t is not None and t.size and np.isfinite(t).all():
+        if t is not None:
             lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
     return Span(lo, hi) if lo <= hi else None
 
@@ -135,13 +149,14 @@ def declared_span(doc: Mapping[str, Any]) -> Span | None:
 def all_times_span(doc: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Span | None:
     """Every timed item of a document: what the memory's header must cover."""
     times: list[Any] = []
-    for entry in doc.get("geometry") or []:
+    for entry in _items(doc, "geometry"):
         t = _pose_times(entry, arrays)
-        if t is not None and t.size:
+        if t is not None:
             times += [float(t.min()), float(t.max())]
-    for c in doc.get("contacts") or []:
-        for iv in c.get("intervals") or []:
-            times += list(iv)
+    for c in _items(doc, "contacts"):
+        intervals = c.get("intervals")
+        for iv in intervals if isinstance(intervals, list) else []:
+            times += list(iv) if isinstance(iv, list) else []
     return hull(narrative_span(doc), pose_span(doc, arrays), span_of(times))
 
 
@@ -212,16 +227,17 @@ def _shift_poses(doc: dict[str, Any], arrays: dict[str, np.ndarray], offset: flo
     done: set[str] = set()
     poses = []
     for entry in doc.get("poses") or []:
-        if entry.get("npz"):
+        times = _pose_times(entry, arrays)
+        if times is None:  # nothing to shift (validation reports what is wrong, if anything)
+            poses.append(entry)
+        elif entry.get("npz"):
             key = f"{entry['npz']}/t"
-            if key in arrays and key not in done:
-                arrays[key] = np.asarray(arrays[key], dtype=float) + offset
+            if key not in done:
+                arrays[key] = times + offset
                 done.add(key)
             poses.append(entry)
-        elif entry.get("t"):
-            poses.append({**entry, "t": [float(t) + offset for t in entry["t"]]})
         else:
-            poses.append(entry)
+            poses.append({**entry, "t": (times + offset).tolist()})
     doc["poses"] = poses
 
 
@@ -254,7 +270,8 @@ def _finite(span: Span | None) -> Span | None:
 
 def _on_clock_of(span: Span, header: Mapping[str, Any]) -> Span | None:
     """The header's ends that are on the same clock as `span` (episode seconds or unix)."""
-    return span_of(t for t in (header.get("start"), header.get("end")) if (t < UNIX_MIN) == span.episode)
+    ends = [t for t in (header.get("start"), header.get("end")) if span_of([t]) is not None]
+    return span_of(t for t in ends if (t < UNIX_MIN) == span.episode)
 
 
 def meet(
