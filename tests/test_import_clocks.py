@@ -346,3 +346,18 @@ def test_a_neem_whose_triples_and_tf_never_meet(client):
     assert head["end"] - head["start"] == pytest.approx(2.0)  # the tf's two seconds, now over the actions
     pose = client.get(f"/memories/{head['id']}/pose", params={"frame": "cup", "at": head["start"] + 1.0})
     assert pose.status_code == 200, pose.text
+
+
+def test_malformed_items_are_left_to_validation():
+    """The clock check never fails on what validation rejects next (with its own pointer)."""
+    doc = {
+        "memory": {"name": "m", "start": None, "end": "late", "meta": {"declared_span": {"start": "x"}}},
+        "events": ["not an item", {"time": "noon"}],
+        "actions": [{"start": 5.0, "failures": "none"}],
+        "poses": [{"frame": "a", "parent": "map", "t": ["a", "b"]}, "junk", {"frame": "b", "npz": "missing"}],
+        "contacts": [{"intervals": "always"}],
+    }
+    out, _ = clocks.meet(doc, {})
+    assert out["events"] == doc["events"] and out["poses"] == doc["poses"]
+    ((shifted, _),) = clocks.offset({"x": ({**doc, "poses": [*doc["poses"], {"t": [1.0]}]}, {})}, 2.0).values()
+    assert shifted["poses"][:3] == doc["poses"] and shifted["poses"][3] == {"t": [3.0]}
