@@ -9,7 +9,10 @@ Definitions (the service documents them under `GET /analytics/*`):
 * **Error co-occurrence** — rows are action types that have at least one failure, columns are
   failure types, a cell counts the failures of that type raised by actions of that type. Every
   failure belongs to exactly one action (v1 nests failures in their action), so a column total
-  is the number of failures of that type.
+  is the number of failures of that type. A task recorded at several levels (a KnowRob
+  `PuttingDownAnObject` holding the CRAM `PUTDOWN`; `memories.query.levels`) is one action: a
+  failure any level lists counts once, for the answering (outermost) level, with `raised_by`
+  naming the construct or level that recorded it.
 * **Rows by task** (`rows="task"`, both matrices) — instead of the action's type, the row is its
   *task context*: the `goal` of the nearest action, itself or an ancestor, that states one (CRAM's
   `goalContext`, e.g. `(OBJECT-PICKED ?OBJ)`: generic CRAM types such as WithFailureHandling or
@@ -22,6 +25,8 @@ Definitions (the service documents them under `GET /analytics/*`):
      ties broken by the later start;
   3. otherwise the action whose interval overlaps the task's the longest;
   4. otherwise the task is *unattributed* (reported beside the matrix, not as a row).
+  An action that is a nested level of a task (`memories.query.levels`) stands for that task: the
+  reasoning counts for the task's answering level.
 * **Summary** — counts of reasoning tasks and of actions (every node of the hierarchy), and
   times: *action execution* is the length of the union of the **leaf** actions' intervals
   (parents span their children, so summing all actions would count nested time repeatedly, and
@@ -36,6 +41,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from memories.query import levels
 from memories.store.base import MemoryNotFound, Store, read_each
 
 Items = Mapping[str, Sequence[dict[str, Any]]]  # memory id -> items of one kind
@@ -150,11 +156,12 @@ def row_key(rows: str) -> str:
 
 
 def failure_rows(actions: Items) -> list[dict[str, Any]]:
-    """Every failure with its action, one flat row each, ordered by memory then time."""
+    """Every failure with its action (the answering level of its task), one flat row each,
+    ordered by memory then time."""
     out = []
     for mid, items in actions.items():
         context = task_contexts(items)
-        for a in items:
+        for a in levels.answering(items):
             for f in a.get("failures") or ():
                 out.append(
                     {
@@ -167,6 +174,7 @@ def failure_rows(actions: Items) -> list[dict[str, Any]]:
                         "time": f.get("time"),
                         "handler": f.get("handler"),
                         "label": f.get("label"),
+                        "raised_by": f.get("raised_by"),
                     }
                 )
     out.sort(key=lambda r: (r["memory"], r["time"] if r["time"] is not None else float("inf"), r["failure"] or ""))
@@ -297,9 +305,12 @@ def reasoning_rows(actions: Items, reasoning: Items, spans: Mapping[str, Interva
         by_id = {a["id"]: a for a in acts if a.get("id")}
         depth = depths(acts)
         context = task_contexts(acts)
+        answers_for = levels.answering_level(acts)
         clip = spans.get(mid, (float("-inf"), float("inf")))
         for task in tasks:
             action, rule = attribute_task(task, by_id, acts, depth, clip)
+            if action is not None and action.get("id") in answers_for:  # a nested level: its task's
+                action = by_id[answers_for[action["id"]]]
             out.append(
                 {
                     "memory": mid,

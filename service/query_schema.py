@@ -146,6 +146,14 @@ class NarrativeFilter(StrictModel):
     id: Ids | None = None
 
 
+class ActionFilter(NarrativeFilter):
+    nested: Literal["all"] | None = Field(
+        None,
+        description='"all": every level of a task (a KnowRob PuttingDownAnObject and the CRAM PUTDOWN it holds) '
+        "as its own row; omitted: each task once, answered by its outermost level, the others in `levels`",
+    )
+
+
 class ObjectFilter(StrictModel):
     type: str | None = None
     part_of: str | None = Field(None, description="parts (at any depth) of this object")
@@ -199,7 +207,7 @@ class RelationFilter(StrictModel):
 
 
 class Find(StrictModel):
-    actions: NarrativeFilter | None = None
+    actions: ActionFilter | None = None
     activities: NarrativeFilter | None = None
     events: NarrativeFilter | None = None
     situations: NarrativeFilter | None = None

@@ -139,8 +139,12 @@ def test_roles_are_role_classes_any_case(live):
     acted_on = {ln(s) for s, o in g.subject_objects(KR.objectActedOn) if o in objects or o in owned}
     assert acted_on
     for spelling in ("ObjectActedOn", "objectActedOn", "OBJECTACTEDON", "Patient"):
-        assert entities(query(live, {"actions": {"role": spelling}})) >= acted_on, spelling
-    assert entities(query(live, {"actions": {"role": "ObjectActedOn"}})) == acted_on
+        assert entities(query(live, {"actions": {"role": spelling, "nested": "all"}})) >= acted_on, spelling
+    assert entities(query(live, {"actions": {"role": "ObjectActedOn", "nested": "all"}})) == acted_on
+    # each task once: every acting level is in exactly one answer, as it or as one of its levels
+    answers = query(live, {"actions": {"role": "ObjectActedOn"}})
+    found = Counter(i for r in answers for i in {r["entity"], *(lv["id"] for lv in r.get("levels", ()))})
+    assert set(found) >= acted_on and all(found[i] == 1 for i in acted_on)
     rows = query(live, {"actions": {"type": "Grasping", "role": "objectActedOn"}})
     assert {o["role"] for r in rows for o in r["objects"]} == {"ObjectActedOn"}
 
@@ -166,11 +170,19 @@ def test_listings_filter_by_task_goal_and_class(live):
 def test_perception_log_is_perceiving(live):
     g = raw(SHERLOCK)
     uima = {ln(s) for s in g.subjects(rdflib.RDF.type, KR.UIMAPerception)}
-    perceiving = entities(query(live, {"actions": {"type": "Perceiving"}}, "sherlock"))
-    assert uima and uima <= perceiving
-    assert entities(query(live, {"actions": {"task": "UIMA-PERCEIVE"}}, "sherlock")) == uima
-    detected = query(live, {"actions": {"type": "Perceiving", "role": "DetectedObject"}}, "sherlock")
+    every_level = entities(query(live, {"actions": {"type": "Perceiving", "nested": "all"}}, "sherlock"))
+    assert uima and uima <= every_level
+    assert entities(query(live, {"actions": {"task": "UIMA-PERCEIVE", "nested": "all"}}, "sherlock")) == uima
+    detected = query(live, {"actions": {"type": "Perceiving", "role": "DetectedObject", "nested": "all"}}, "sherlock")
     assert {r["entity"] for r in detected} == {ln(s) for s in g.subjects(KR.perceptionResult, None)}
+    # SEE-OBJECT > REPLACEABLE-FUNCTION-SEE-OBJECT > CRAMPerceive > PerceivingObjects > UIMAPerception:
+    # one perception, five levels; by class and by task each perception is one row holding its UIMA call
+    for find in ({"type": "Perceiving"}, {"task": "UIMA-PERCEIVE"}, {"type": "UIMAPerception"}):
+        rows = query(live, {"actions": find}, "sherlock")
+        held = [{lv["id"] for lv in r["levels"]} & uima for r in rows]
+        assert len(rows) == len(uima) and all(len(h) == 1 for h in held), find
+        assert set().union(*held) == uima
+        assert all(r["levels"][0]["id"] == r["entity"] and r["levels"][0]["task"] == "SEE-OBJECT" for r in rows)
 
 
 @pytest.mark.parametrize("path", [CRAM, SHERLOCK], ids=["pick-and-place", "robosherlock"])

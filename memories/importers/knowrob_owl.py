@@ -55,6 +55,7 @@ from core.iri import local_name
 from core.model import FORMAT
 from memories.importers import Imported, Importer, Part, as_bytes
 from memories.importers.action_classes import PERFORM_CONSTRUCTS, action_class, role_of
+from memories.importers.designators import Chains, Resolution
 from memories.importers.log_metadata import FILE_NAME, header_facts, is_metadata, read_metadata
 from memories.importers.statements import Statements, action_status
 from memories.validation import InvalidMemory, Violation
@@ -218,12 +219,21 @@ class _Ctx:
         self.G = G
         self.roles = roles
         self.time = {tp: _time_of(G, tp) for tp in roles["timepoint"]}
-        self.designator_owner: dict[Any, Any] = {}
-        for s in roles["other"]:
-            for d in G.all(s, "designator"):
-                self.designator_owner.setdefault(d, s)
+        owners = [(s, d) for s in roles["other"] for d in G.all(s, "designator")]
+        successors = [(s, o) for s in G.props for o in G.all(s, "successorDesignator")]
+        self.chains = Chains.of(successors, owners)
+        self.resolved: dict[Any, Resolution] = {}
         self.action_set = set(roles["action"])
         self.objects: dict[Any, dict[str, Any]] = {}
+
+    def is_designator(self, node) -> bool:
+        return _is_designator(self.G, node) or node in self.chains.owner or node in self.chains.equated
+
+    def designated(self, node) -> Resolution:
+        """What designator `node` designates, through the log's designator chain (`designators`)."""
+        if node not in self.resolved:
+            self.resolved[node] = self.chains.resolve(node, _id)
+        return self.resolved[node]
 
     def t(self, s, prop: str) -> float | None:
         tp = self.G.one(s, prop)
@@ -233,9 +243,16 @@ class _Ctx:
             return float(tp.toPython())
         return self.time.get(tp, _time_of(self.G, tp))
 
-    def object_id(self, node) -> str | None:
-        """Object id for a referenced node (a designator stands for its owner), else None."""
-        node = self.designator_owner.get(node, node)
+    def object_id(self, node, chain: bool = False) -> str | None:
+        """Object id for a referenced node, else None. A designator stands for the object that
+        names it; with `chain`, for the object its designator chain designates (`designators`)."""
+        if self.is_designator(node):
+            if chain:
+                node = self.designated(node).target
+            else:
+                node = self.chains.owner.get(node)
+            if node is None:
+                return None
         if node in self.objects:
             return self.objects[node]["id"]
         G = self.G
@@ -309,10 +326,11 @@ def _status(G: _Graph, s: rdflib.term.Node, end: float | None) -> str:
     return action_status(stated, bool(G.values(s, "eventFailure")), end)
 
 
-def _participants_and_params(ctx: _Ctx, s) -> tuple[list[dict], dict[str, Any]]:
+def _participants_and_params(ctx: _Ctx, s) -> tuple[list[dict], dict[str, Any], list[dict[str, Any]]]:
     G = ctx.G
     parts: list[dict] = []
     params: dict[str, list] = defaultdict(list)
+    unresolved: list[dict[str, Any]] = []
     for prop, values in G.props.get(s, {}).items():
         if prop in STRUCTURE:
             continue
@@ -320,14 +338,46 @@ def _participants_and_params(ctx: _Ctx, s) -> tuple[list[dict], dict[str, Any]]:
             if isinstance(v, rdflib.Literal):
                 params[prop].append(_literal(v))
                 continue
-            oid = ctx.object_id(v)
+            role = role_of(prop)
+            patient = is_a(role, "Patient")  # the object acted on, sought, moved: worth the chain
+            oid = ctx.object_id(v, chain=patient)
             if oid is not None:
-                role = role_of(prop)
                 if not any(p["object"] == oid and p.get("role") == role for p in parts):
-                    parts.append({"object": oid, "role": role, "property": prop})
+                    parts.append({"object": oid, "role": role, "property": prop, **_designation(ctx, v)})
             else:
                 params[prop].append(_id(v))
-    return parts, {k: v[0] if len(v) == 1 else v for k, v in params.items()}
+                if patient and ctx.is_designator(v):
+                    unresolved.append(_unresolved(ctx, v, prop, role))
+    return parts, {k: v[0] if len(v) == 1 else v for k, v in params.items()}, unresolved
+
+
+def _designation(ctx: _Ctx, node) -> dict[str, Any]:
+    """How a participant named by a designator was found: the designator, and the equated
+    designators walked to the one its object names (`through`, when it is not the same)."""
+    if not ctx.is_designator(node):
+        return {}
+    found = ctx.designated(node)
+    out: dict[str, Any] = {"designator": _id(node)}
+    if len(found.path) > 1:
+        out["through"] = [_id(d) for d in found.path[1:]]
+    return out
+
+
+def _unresolved(ctx: _Ctx, node, prop: str, role: str) -> dict[str, Any]:
+    """A designator in an object's role whose object the log does not name: left out, and why."""
+    found = ctx.designated(node)
+    return {
+        "property": prop,
+        "role": role,
+        "designator": _id(node),
+        "chain": [_id(d) for d in found.chain],
+        "reason": found.reason,
+    }
+
+
+def object_acted_on(parts: list[dict]) -> str | None:
+    """The object the action acts on: its first participant playing ObjectActedOn (or a subclass)."""
+    return next((p["object"] for p in parts if is_a(p.get("role"), "ObjectActedOn")), None)
 
 
 def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
@@ -347,7 +397,7 @@ def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
     out = []
     for s in ctx.roles["action"]:
         start, end = ctx.t(s, "startTime"), ctx.t(s, "endTime")
-        parts, params = _participants_and_params(ctx, s)
+        parts, params, unresolved = _participants_and_params(ctx, s)
         failures = []
         for f in G.all(s, "eventFailure"):
             if owner.get(f) is not s:
@@ -389,6 +439,11 @@ def _actions(ctx: _Ctx) -> tuple[list[dict], Counter]:
         }
         if cls.rule:
             action["classified_by"] = cls.rule
+        acted_on = object_acted_on(parts)
+        if acted_on is not None:
+            action["object_acted_on"] = acted_on
+        if unresolved:
+            action["unresolved"] = unresolved
         out.append(action)
     out.sort(key=lambda a: (a["start"], a["id"]))
     return attribute_performed_failures(out), counts

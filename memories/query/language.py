@@ -52,7 +52,7 @@ Window = tuple[float, float]
 NARRATIVE = tuple(SOURCES)
 WHATS = (*NARRATIVE, "objects", "failures", "relations")
 #: filters `select` applies itself; the others are applied here
-SELECTION_FILTERS = ("type", "status", "object", "during", "occurs", "task", "goal")
+SELECTION_FILTERS = ("type", "status", "object", "during", "occurs", "task", "goal", "nested")
 DEFAULT_LIMIT = 1000
 #: row members kept from the item when present
 PASSTHROUGH = (
@@ -69,6 +69,10 @@ PASSTHROUGH = (
     "source",
     "agents",
     "raised_by",
+    "object_acted_on",
+    "unresolved",
+    "levels",
+    "nested_in",
     "calculus",
     "relation",
     "subject",
@@ -194,6 +198,11 @@ def part_of(ctx: MemoryContext, obj: Mapping[str, Any], whole: str) -> bool:
     return False
 
 
+def level_ids(item: Mapping[str, Any]) -> list[str]:
+    """Ids of the levels a task's answer folds in (`memories.query.levels`): asked by any, found."""
+    return [lv["id"] for lv in item.get("levels") or ()]
+
+
 def _ids(value: str | list[str]) -> set[str]:
     return {value} if isinstance(value, str) else set(value)
 
@@ -202,7 +211,7 @@ Predicate = Callable[[MemoryContext, Mapping[str, Any], Any, Mapping[str, Any]],
 
 #: filter name -> predicate(ctx, item, value, all filters); the SELECTION_FILTERS go to `select`
 FILTERS: dict[str, Predicate] = {
-    "id": lambda ctx, it, v, f: it.get("id") in _ids(v),
+    "id": lambda ctx, it, v, f: bool({it.get("id"), *level_ids(it)} & _ids(v)),
     "parent": lambda ctx, it, v, f: parent_of(it) == v,
     "descendant_of": lambda ctx, it, v, f: v in ancestors(ctx, it),
     "top_level": lambda ctx, it, v, f: (parent_of(it) is None) == v,
@@ -262,9 +271,9 @@ def find_failures(ctx: MemoryContext, what: str, flt: Mapping[str, Any]) -> list
     if "action_type" in flt:
         classes = type_closure(flt["action_type"])
         rows = [f for f in rows if f["action_type"] in classes]
-    for key in ("task", "goal"):
+    for key in ("task", "goal"):  # the failed task's, as its answer states them (any level's)
         if key in flt:
-            rows = [f for f in rows if text_matches(ctx.actions.get(f["action"], {}).get(key), flt[key])]
+            rows = [f for f in rows if text_matches(f.get(key), flt[key])]
     rows = [f for f in rows if _rest(ctx, f, flt)]
     # failure types come from the logs (CRAM's own classes), not the TBox: only the action's is checked
     if not rows and flt.get("action_type"):

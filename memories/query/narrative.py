@@ -6,15 +6,19 @@ know matches exactly, on the item's `type` or the log's own `original_type`), `o
 object id or type, `task` / `goal` the log's task context and goal (exact, any case, or a glob
 `PICK*`), `during` the *holds during* semantics (containment: the item covers the window) and
 `occurs` the *occurs during* semantics (closed intersection), both from `parsers.allen`.
+Actions are answered one per physical task (`memories.query.levels`: a task and the same-class
+task it consists of are one, answered by the outermost level, found through any level);
+`nested="all"` lists every level.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fnmatch import fnmatchcase
 from typing import Any
 
+from memories.query import levels
 from memories.store.base import Store
 from ontology.loader import canonical_class, is_a, known_class, subclasses, superclasses
 from parsers.allen import holds_during, occurs_during
@@ -40,6 +44,7 @@ class Selection:
     occurs: tuple[float, float] | None = None  # occurs during: closed intersection
     task: str | None = None  # task context: exact (any case) or a glob
     goal: str | None = None
+    nested: str | None = None  # "all": every level of a task, not each task once (`levels`)
 
 
 def type_closure(type_name: str) -> set[str]:
@@ -197,6 +202,9 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
     bounds = sel.occurs or sel.during
     found: list[tuple[str, dict[str, Any]]] = []
     for kind in SOURCES[what]:
+        if kind == "actions":
+            found += [(kind, it) for it in _actions(store, memory_id, sel, types, objects)]
+            continue
         items = store.items(
             memory_id,
             kind,
@@ -216,6 +224,27 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
         check_name("type", sel.type, present)
     found.sort(key=lambda ki: (interval(ki[1])[0], ki[1].get("id") or ""))
     return found, objects
+
+
+def _actions(
+    store: Store, memory_id: str, sel: Selection, types: set[str] | None, objects: dict[str, dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The memory's actions matching `sel`, each task once (`levels.answering`: found when any
+    of its levels matches, its status being the answer's own), or every level (`nested="all"`).
+    The whole tree is read: the levels of a task are known only from its neighbours."""
+    recorded = store.items(memory_id, "actions")
+    if sel.nested == levels.ALL:
+        return [it for it in levels.annotated(recorded) if _keep(it, sel, types, objects, "actions")]
+    by_id = {a["id"]: a for a in recorded}
+    loose = replace(sel, status=None)
+    out = []
+    for it in levels.answering(recorded):
+        if sel.status is not None and it.get("status") != sel.status:
+            continue
+        candidates = [it, *(by_id[lv["id"]] for lv in it.get("levels", ())[1:])]
+        if any(_keep(c, loose, types, objects, "actions") for c in candidates):
+            out.append(it)
+    return out
 
 
 def select(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> list[dict[str, Any]]:
@@ -239,9 +268,11 @@ def failure_is_a(failure: dict[str, Any], type_name: str) -> bool:
 
 
 def failures(store: Store, memory_id: str, type_name: str | None = None) -> list[dict[str, Any]]:
-    """Every failure of the memory's actions: {id, type, action, action_type, time, handler}."""
+    """Every failure of the memory's actions: {id, type, action, action_type, time, handler}.
+    A failure of a nested level of a task is the task's (`levels`): `action` is the answering
+    level, `raised_by` the construct or level that recorded it."""
     out = []
-    for action in store.items(memory_id, "actions"):
+    for action in levels.answering(store.items(memory_id, "actions")):
         for f in action.get("failures") or []:
             if type_name is None or failure_is_a(f, type_name):
                 out.append(
@@ -251,6 +282,7 @@ def failures(store: Store, memory_id: str, type_name: str | None = None) -> list
                         "action": action["id"],
                         "action_type": action["type"],
                         "task": action.get("task"),
+                        "goal": action.get("goal"),
                         "time": f["time"],
                         "handler": f.get("handler"),
                         "label": f.get("label"),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
@@ -12,10 +12,16 @@ from service import encodings
 from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
+from service.problems import Problem
 from service.params import WINDOW, Limit, Offset, parse_window
 from service.state import listing
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
+
+NESTED = (
+    "actions only; all: every level of a task as its own item (a KnowRob PuttingDownAnObject and the CRAM "
+    "PUTDOWN it holds); omitted: each task once, answered by its outermost level, the others in `levels`"
+)
 
 
 def _listing(what: str):
@@ -29,11 +35,14 @@ def _listing(what: str):
         goal: Annotated[str | None, Query(description="goal: exact (any case) or a glob")] = None,
         during: Annotated[str | None, Query(description=WINDOW + ": holds during (the item covers [a,b])")] = None,
         occurs: Annotated[str | None, Query(description=WINDOW + ": occurs during (closed intersection)")] = None,
+        nested: Annotated[Literal["all"] | None, Query(description=NESTED)] = None,
         offset: Offset = 0,
         limit: Limit = 100,
     ) -> encodings.Json:
+        if nested is not None and what != "actions":
+            raise Problem.at(422, "Invalid parameter", "/query/nested", f"only actions have levels, not {what}")
         sel = Selection(
-            type, status, object, parse_window(during, "during"), parse_window(occurs, "occurs"), task, goal
+            type, status, object, parse_window(during, "during"), parse_window(occurs, "occurs"), task, goal, nested
         )
         store = store_for(request)
         # kept already: a revision read and a slice, in place; else decoded on a worker thread
