@@ -271,9 +271,10 @@ def find_failures(ctx: MemoryContext, what: str, flt: Mapping[str, Any]) -> list
     if "action_type" in flt:
         classes = type_closure(flt["action_type"])
         rows = [f for f in rows if f["action_type"] in classes]
-    for key in ("task", "goal"):  # the failed task's, as its answer states them (any level's)
-        if key in flt:
-            rows = [f for f in rows if text_matches(f.get(key), flt[key])]
+    if "task" in flt:  # the failed task's, as its answer states it (any level's)
+        rows = [f for f in rows if text_matches(f.get("task"), flt["task"])]
+    if "goal" in flt:
+        rows = [f for f in rows if text_matches(ctx.actions.get(f["action"], {}).get("goal"), flt["goal"])]
     rows = [f for f in rows if _rest(ctx, f, flt)]
     # failure types come from the logs (CRAM's own classes), not the TBox: only the action's is checked
     if not rows and flt.get("action_type"):

@@ -282,7 +282,6 @@ def failures(store: Store, memory_id: str, type_name: str | None = None) -> list
                         "action": action["id"],
                         "action_type": action["type"],
                         "task": action.get("task"),
-                        "goal": action.get("goal"),
                         "time": f["time"],
                         "handler": f.get("handler"),
                         "label": f.get("label"),

@@ -12,8 +12,8 @@ from service import encodings
 from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
-from service.problems import Problem
 from service.params import WINDOW, Limit, Offset, parse_window
+from service.problems import Problem
 from service.state import listing
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
