@@ -28,6 +28,7 @@ from tests.knowrob import KR, LOGS, ln, need, owl_log, performed_task
 
 CRAM_DIR = LOGS / "robots" / "cram" / "pick-and-place"
 CRAM = CRAM_DIR / "cram_log.owl"
+CRAM_NS = "http://knowrob.org/kb/cram_log.owl#"
 METADATA = CRAM_DIR / "metadata.xml"
 SHERLOCK = LOGS / "robots" / "robosherlock" / "table-top-scene" / "cram_log.owl"
 PF1 = LOGS / "simulation" / "pancakemaking_full" / "pf_1.owl"
@@ -454,3 +455,83 @@ def test_bad_metadata_is_a_pointed_problem(tmp_path, meta, pointer):
 def test_metadata_alone_is_not_a_log():
     with pytest.raises(InvalidMemory, match="only a metadata.xml"):
         import_files({"metadata.xml": META})
+
+
+# ----------------------------------------------------------------------------- each task once
+def descendants(g: rdflib.Graph, node) -> set:
+    out, todo = set(), list(g.objects(node, KR.subAction))
+    while todo:
+        child = todo.pop()
+        if child not in out:
+            out.add(child)
+            todo += list(g.objects(child, KR.subAction))
+    return out
+
+
+def test_each_perception_once_and_every_level_with_nested_all(live):
+    """CRAMPerceive (GOAL-PERCEIVE-OBJECT) holds the UIMAPerception it ran: one perception."""
+    g = raw(CRAM)
+    levels_in_log = {ln(s) for cls in (KR.CRAMPerceive, KR.UIMAPerception) for s in g.subjects(rdflib.RDF.type, cls)}
+    assert entities(query(live, {"actions": {"type": "Perceiving", "nested": "all"}})) == levels_in_log
+    rows = query(live, {"actions": {"type": "Perceiving"}})
+    held = [[lv["id"] for lv in r.get("levels") or [{"id": r["entity"]}]] for r in rows]
+    flat = [i for ids in held for i in ids]
+    assert sorted(flat) == sorted(levels_in_log)  # every level in exactly one answer
+    assert len(rows) < len(levels_in_log)
+    answers = {r["entity"] for r in rows}
+    node = {ln(s): s for s in g.subjects(rdflib.RDF.type, None)}
+    for r, ids in zip(rows, held, strict=True):
+        assert ids[0] == r["entity"]  # the outermost level answers
+        assert {ln(d) for d in descendants(g, node[r["entity"]])} >= set(ids[1:])
+        assert not answers & {ln(d) for d in descendants(g, node[r["entity"]])}  # never one inside another
+    by_task = query(live, {"actions": {"task": "UIMA-PERCEIVE"}})
+    assert {r["entity"] for r in by_task} <= answers
+    assert sorted(i for r in by_task for i in (lv["id"] for lv in r["levels"]) if i.startswith("UIMA")) == sorted(
+        ln(s) for s in g.subjects(rdflib.RDF.type, KR.UIMAPerception)
+    )
+
+
+def test_the_error_matrix_counts_each_failure_once_with_its_raiser(live):
+    g = raw(CRAM)
+    mid = live.ids["cram"]
+    failures = set(g.objects(None, KR.eventFailure))
+    matrix = live.get(f"/analytics/errors?memory={mid}").json()
+    assert matrix["total"] == len(failures)
+    raw_counts = Counter(ln(t) for f in failures for t in g.objects(f, rdflib.RDF.type) if ln(t) != "namedIndividual")
+    assert dict(zip(matrix["cols"], matrix["col_totals"], strict=True)) == raw_counts
+    cells = live.get(f"/analytics/errors/cell?memory={mid}").json()["items"]
+    assert sorted(c["failure"] for c in cells) == sorted(ln(f) for f in failures)
+    answering = {r["entity"] for r in query(live, {"actions": {}})}
+    for cell in cells:
+        naming = {ln(s) for s in g.subjects(KR.eventFailure, rdflib.URIRef(f"{CRAM_NS}{cell['failure']}"))}
+        assert cell["action"] in answering
+        assert {cell["action"], cell["raised_by"]} & naming, cell  # the action or its raiser recorded it
+    not_found = [c for c in cells if c["failure_type"] == "ObjectNotFound"]
+    assert {c["action_type"] for c in not_found} == {"Perceiving"}
+    # raised on the process-module construct performing a UIMA call, which a CRAMPerceive holds: the
+    # failure counts for the CRAMPerceive (the perception), the construct kept as its raiser
+    for c in not_found:
+        raiser = rdflib.URIRef(f"{CRAM_NS}{c['raised_by']}")
+        assert str(g.value(raiser, KR.taskContext)) == "GOAL-PERFORM-ON-PROCESS-MODULE"
+        assert str(g.value(rdflib.URIRef(f"{CRAM_NS}{c['action']}"), KR.taskContext)) == "GOAL-PERCEIVE-OBJECT"
+        assert raiser in descendants(g, rdflib.URIRef(f"{CRAM_NS}{c['action']}"))
+    (put,) = [c for c in cells if c["action_type"] == "PuttingDown"]
+    assert str(g.value(rdflib.URIRef(f"{CRAM_NS}{put['raised_by']}"), KR.taskContext)) == "GOAL-PERFORM"
+
+
+def test_the_base_at_the_end_of_each_put_down_is_one_row_each(live):
+    g = raw(CRAM)
+    ends = sorted(
+        float(ln(g.value(s, KR.endTime)).rsplit("_", 1)[1])
+        for s in g.subjects(KR.taskContext, None)
+        if str(g.value(s, KR.taskContext)) == "PUTDOWN"
+    )
+    for find in ({"type": "PuttingDown"}, {"task": "PUTDOWN"}):
+        r = live.post(
+            "/query",
+            json={"memory": live.ids["cram"], "find": {"actions": find}, "at": "end", "pose": {"frame": "base_link"}},
+        )
+        assert r.status_code == 200, r.text
+        rows = r.json()["rows"]
+        assert [row["time"] for row in rows] == ends, find
+        assert all(row["pose"] is None and row["pose_error"] for row in rows)  # the log has no tf: said, not guessed
