@@ -8,7 +8,10 @@ Every individual is sorted into one role by a table of tests (`ROLES`, first mat
   in the name, else a `knowrob:time`-like literal; > 1e8 means unix seconds.
 * the experiment (`knowrob:RobotExperiment` or anything with `experimentName`): header.
 * designators (`*Designator` types) and camera images: referenced from actions' `params`;
-  a designator an object points to (`knowrob:designator`) stands for that object.
+  a designator an object points to (`knowrob:designator`) stands for that object. In an
+  object's role (`Patient` and below) a designator stands for the object its designator chain
+  designates (`designators`: `successorDesignator` both ways, nearest object); when it
+  designates none or several, the action lists it in `unresolved` with the reason.
 * failures (objects of `eventFailure`): `{id, type, time, label, handler, handlers}` on the
   failing action; `handler` is the nearest catching ancestor (`caughtFailure`).
 * touching situations (two `inContact` objects): a ContactEvent at the start and a
