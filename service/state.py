@@ -170,8 +170,8 @@ def query_context(
     app: FastAPI, store: Store, memory_id: str, poses: Callable[[str], PoseService]
 ) -> language.MemoryContext:
     """`MemoryContext.load` of the memory's current version, its decoded header, objects and
-    actions kept per (memory, revision): a query reads one revision, not every action again. A
-    context is only kept under the revision it was read at (`Store.consistent`), so an entry
+    actions (and their task levels) kept per (memory, revision): a query reads one revision, not
+    every action again. A context is only kept under the revision it was read at (`Store.consistent`), so an entry
     never holds another version than its key; the caller's store and PoseServices are its own."""
     cache = app_state(app, "query_contexts", lambda: KeyedCache(CONTEXTS_KEPT))
     key = memory_key(store, memory_id)
@@ -179,10 +179,10 @@ def query_context(
     if kept is None:
         ctx = language.MemoryContext.load(store, memory_id, poses)
         if ctx.head.get("revision") == key[1]:
-            cache.put(key, (ctx.head, ctx.objects, ctx.actions))
+            cache.put(key, (ctx.head, ctx.objects, ctx.actions, ctx.action_view()))
         return ctx
-    head, objects, actions = kept
-    return language.MemoryContext(store, memory_id, head, poses, objects, actions)
+    head, objects, actions, view = kept
+    return language.MemoryContext(store, memory_id, head, poses, objects, actions, view)
 
 
 def sparql_pool(app: FastAPI) -> sparql.SparqlPool:

@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from memories.analytics import reasoning_rows
 from memories.importers.knowrob_owl import import_knowrob_owl
 from memories.query import levels
 from memories.store.sqlite import SQLiteStore
@@ -299,3 +300,29 @@ def test_where_was_the_base_at_the_end_of_each_put_down(client):
     batch = client.post("/memories/nested/poses", json={"frame": "base_link", "at": "end", "find": query["find"]})
     assert batch.status_code == 200, batch.text
     assert batch.json()["t"] == [20.0, 45.0]
+
+
+def test_reasoning_during_an_inner_level_counts_for_the_task():
+    doc = nested_v1()
+    # no `action` link: attributed to the innermost action running at its start, the inner level
+    reasoning = [{"id": "r1", "type": "LocationQuery", "start": 12.0, "end": 12.5}]
+    (row,) = reasoning_rows({"m": doc["actions"]}, {"m": reasoning}, {"m": (0.0, 60.0)})
+    assert (row["action"], row["action_type"], row["rule"]) == ("put0", "PuttingDown", "running")
+
+
+def test_sub_actions_of_a_task_include_those_of_its_inner_levels(client):
+    log = demo(
+        {
+            "Put": {"type": "PuttingDownAnObject", **span(10, 30), "subAction": ["Look", "Task"]},
+            "Look": {"type": "CRAMAction", "taskContext": "LOOK-AT", **span(10, 11)},
+            "Task": {"type": "CRAMAction", "taskContext": "PUTDOWN", **span(11, 29), "subAction": "Reach"},
+            "Reach": {"type": "CRAMAction", "taskContext": "REACH", **span(12, 20)},
+        },
+        children=["Put"],
+    )
+    mid = imported(client, log)
+    assert [r["entity"] for r in rows(client, mid, {"actions": {"parent": "Put"}})] == ["Look", "Reach"]
+    every = rows(client, mid, {"actions": {"parent": "Put", "nested": "all"}})
+    assert [r["entity"] for r in every] == ["Look", "Task"]  # as recorded
+    # the inner level is the task itself: not a descendant row of its own answer
+    assert [r["entity"] for r in rows(client, mid, {"actions": {"descendant_of": "Put"}})] == ["Look", "Reach"]

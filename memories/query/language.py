@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from memories.poses import PoseError, PoseService
+from memories.query import levels
 from memories.query.narrative import (
     SOURCES,
     Selection,
@@ -113,7 +114,14 @@ class MemoryContext:
     poses: Callable[[str], PoseService]
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     actions: dict[str, dict[str, Any]] = field(default_factory=dict)
+    view: levels.View | None = None
     _service: PoseService | None = None
+
+    def action_view(self) -> levels.View:
+        """The actions as recorded and as answered (`memories.query.levels`), made once."""
+        if self.view is None:
+            self.view = levels.View(self.actions.values())
+        return self.view
 
     @classmethod
     def load(cls, store: Store, memory_id: str, poses: Callable[[str], PoseService]) -> MemoryContext:
@@ -198,6 +206,15 @@ def part_of(ctx: MemoryContext, obj: Mapping[str, Any], whole: str) -> bool:
     return False
 
 
+def sub_of_level(ctx: MemoryContext, item: Mapping[str, Any], task: str, flt: Mapping[str, Any]) -> bool:
+    """Whether the item is a sub-item of an inner level of `task` (one task at several levels:
+    its answer stands for them all), unless every level is asked for (`nested: "all"`)."""
+    if flt.get("nested") == levels.ALL:
+        return False
+    inner = ctx.action_view().levels_of.get(task, ())[1:]
+    return parent_of(item) in inner
+
+
 def level_ids(item: Mapping[str, Any]) -> list[str]:
     """Ids of the levels a task's answer folds in (`memories.query.levels`): asked by any, found."""
     return [lv["id"] for lv in item.get("levels") or ()]
@@ -212,7 +229,7 @@ Predicate = Callable[[MemoryContext, Mapping[str, Any], Any, Mapping[str, Any]],
 #: filter name -> predicate(ctx, item, value, all filters); the SELECTION_FILTERS go to `select`
 FILTERS: dict[str, Predicate] = {
     "id": lambda ctx, it, v, f: bool({it.get("id"), *level_ids(it)} & _ids(v)),
-    "parent": lambda ctx, it, v, f: parent_of(it) == v,
+    "parent": lambda ctx, it, v, f: parent_of(it) == v or sub_of_level(ctx, it, v, f),
     "descendant_of": lambda ctx, it, v, f: v in ancestors(ctx, it),
     "top_level": lambda ctx, it, v, f: (parent_of(it) is None) == v,
     "role": lambda ctx, it, v, f: bool(role_players(it, v, f.get("object"), ctx)),
@@ -243,7 +260,7 @@ def resolved_filters(ctx: MemoryContext, what: str, filters: Mapping[str, Any]) 
 def find_narrative(ctx: MemoryContext, what: str, flt: Mapping[str, Any]) -> list[dict[str, Any]]:
     sel = Selection(*(flt.get(k) for k in SELECTION_FILTERS))
     try:
-        items = select(ctx.store, ctx.memory_id, what, sel)
+        items = select(ctx.store, ctx.memory_id, what, sel, ctx.action_view())
     except UnknownName as exc:
         raise QueryError(f"/find/{what}/type", str(exc), suggestions=exc.suggestions) from None
     rows = [it for it in items if _rest(ctx, it, flt)]

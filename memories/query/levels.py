@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
+from functools import cache, cached_property
 from typing import Any
 
 from memories.importers.action_classes import PLAN_CONSTRUCTS, is_task_class
@@ -48,14 +49,25 @@ LEVEL_KEYS = ("id", "type", "original_type", "task", "start", "end", "status")
 ALL = "all"
 
 
+@cache
+def _task_class(name: str) -> bool:
+    return is_task_class(name)
+
+
 def is_task(action: Action) -> bool:
     """An action whose class is a task class of the TBox (not a plan construct, not unclassified)."""
-    return is_task_class(str(action.get("type") or ""))
+    return _task_class(str(action.get("type") or ""))
 
 
 def is_structure(action: Action) -> bool:
     """A plan construct: structure carrying out a task, seen through when looking for levels."""
-    return not is_task(action) and any(action.get(k) in PLAN_CONSTRUCTS for k in ("type", "original_type", "task"))
+    if is_task(action):
+        return False
+    return (
+        action.get("type") in PLAN_CONSTRUCTS
+        or action.get("original_type") in PLAN_CONSTRUCTS
+        or (action.get("task") in PLAN_CONSTRUCTS)
+    )
 
 
 def _children(actions: Iterable[Action]) -> dict[str, list[Action]]:
@@ -188,3 +200,28 @@ def annotated(actions: Sequence[Action]) -> list[Action]:
 def answering_level(actions: Sequence[Action]) -> dict[str, str]:
     """Action id -> the id of the level that answers for it (only nested levels are listed)."""
     return {m: root for root, ms in groups(actions).items() for m in ms[1:]}
+
+
+class View:
+    """A memory's actions as recorded, as answered (each task once) and with every level marked,
+    each computed once: a query context keeps one per memory revision."""
+
+    def __init__(self, recorded: Iterable[Action]):
+        self.recorded = list(recorded)
+
+    @cached_property
+    def answered(self) -> list[Action]:
+        return answering(self.recorded)
+
+    @cached_property
+    def every_level(self) -> list[Action]:
+        return annotated(self.recorded)
+
+    @cached_property
+    def by_id(self) -> dict[str, Action]:
+        return {a["id"]: a for a in self.recorded}
+
+    @cached_property
+    def levels_of(self) -> dict[str, list[str]]:
+        """Answering level id -> every level of its task (`groups`)."""
+        return groups(self.recorded)

@@ -185,15 +185,17 @@ def roles_in(items: Iterable[dict[str, Any]]) -> set[str]:
     return {str(p["role"]) for it in items for p in it.get("participants") or [] if p.get("role")}
 
 
-def kept(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> tuple[list, dict]:
+def kept(
+    store: Store, memory_id: str, what: str, sel: Selection = Selection(), actions: levels.View | None = None
+) -> tuple[list, dict]:
     """((kind, item) of `what` matching `sel` in time order, the memory's objects by id): what
     `select` lists, before the listing rows are built (a page builds only its own), all of one
     version (`Store.consistent`). A type neither the ontology nor the memory knows raises
     `UnknownName`."""
-    return store.consistent(memory_id, lambda: _kept(store, memory_id, what, sel))
+    return store.consistent(memory_id, lambda: _kept(store, memory_id, what, sel, actions))
 
 
-def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list, dict]:
+def _kept(store: Store, memory_id: str, what: str, sel: Selection, actions: levels.View | None) -> tuple[list, dict]:
     objects = {o["id"]: o for o in store.items(memory_id, "objects")}
     types = type_closure(sel.type) if sel.type else None
     # a name the TBox lacks may be a log's own class (`BaseMovement`): matched in Python on
@@ -203,7 +205,8 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
     found: list[tuple[str, dict[str, Any]]] = []
     for kind in SOURCES[what]:
         if kind == "actions":
-            found += [(kind, it) for it in _actions(store, memory_id, sel, types, objects)]
+            view = actions if actions is not None else levels.View(_recorded(store, memory_id, stored_types))
+            found += [(kind, it) for it in _actions(view, sel, types, objects)]
             continue
         items = store.items(
             memory_id,
@@ -226,19 +229,32 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
     return found, objects
 
 
+def _recorded(store: Store, memory_id: str, types: set[str] | None) -> list[dict[str, Any]]:
+    """The actions a selection needs to know each task's levels: all of them, or with a type
+    the store can filter on, the actions of those types and the plan constructs above each up
+    to the nearest task (a level's task is of its own class, reached through constructs only)."""
+    if types is None:
+        return store.items(memory_id, "actions")
+    known = {a["id"]: a for a in store.items(memory_id, "actions", types=types)}
+    above = {a.get("parent") for a in known.values()} - known.keys() - {None}
+    while above:
+        got = store.items(memory_id, "actions", ids=sorted(above))
+        known.update((a["id"], a) for a in got)
+        above = {a.get("parent") for a in got if levels.is_structure(a)} - known.keys() - {None}
+    return list(known.values())
+
+
 def _actions(
-    store: Store, memory_id: str, sel: Selection, types: set[str] | None, objects: dict[str, dict[str, Any]]
+    view: levels.View, sel: Selection, types: set[str] | None, objects: dict[str, dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """The memory's actions matching `sel`, each task once (`levels.answering`: found when any
-    of its levels matches, its status being the answer's own), or every level (`nested="all"`).
-    The whole tree is read: the levels of a task are known only from its neighbours."""
-    recorded = store.items(memory_id, "actions")
+    """The actions matching `sel`, each task once (`levels.answering`: found when any of its
+    levels matches, its status being the answer's own), or every level (`nested="all"`)."""
     if sel.nested == levels.ALL:
-        return [it for it in levels.annotated(recorded) if _keep(it, sel, types, objects, "actions")]
-    by_id = {a["id"]: a for a in recorded}
+        return [it for it in view.every_level if _keep(it, sel, types, objects, "actions")]
+    by_id = view.by_id
     loose = replace(sel, status=None)
     out = []
-    for it in levels.answering(recorded):
+    for it in view.answered:
         if sel.status is not None and it.get("status") != sel.status:
             continue
         candidates = [it, *(by_id[lv["id"]] for lv in it.get("levels", ())[1:])]
@@ -247,9 +263,12 @@ def _actions(
     return out
 
 
-def select(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> list[dict[str, Any]]:
-    """Items of `what` in memory `memory_id` matching `sel`, as listing rows in time order."""
-    found, objects = kept(store, memory_id, what, sel)
+def select(
+    store: Store, memory_id: str, what: str, sel: Selection = Selection(), actions: levels.View | None = None
+) -> list[dict[str, Any]]:
+    """Items of `what` in memory `memory_id` matching `sel`, as listing rows in time order;
+    `actions`: the memory's actions when the caller has read them all already (this revision's)."""
+    found, objects = kept(store, memory_id, what, sel, actions)
     return [row(kind, it, objects) for kind, it in found]
 
 
