@@ -242,6 +242,10 @@ def test_failures_and_the_error_matrix_count_each_failure_once(client):
         {"id": "F1", "type": "ManipulationPoseUnreachable", "time": 19.0, "raised_by": "P_c0"}
     ]
     assert [r["entity"] for r in rows(client, mid, {"actions": {"task": "PUTDOWN", "status": "failed"}})] == ["P_kr"]
+    # the listings read only the put-downs and the constructs above them: the same answer
+    for params in ("type=PuttingDown", "task=PUTDOWN", "type=PuttingDown&status=failed"):
+        got = [a["id"] for a in client.get(f"/memories/{mid}/actions?{params}").json()["items"]]
+        assert got == (["P_kr"] if "failed" in params else ["P_kr", "Q_kr"]), params
     listed = client.get(f"/memories/{mid}/failures").json()["items"]
     assert [(f["id"], f["action"], f["action_type"], f["task"], f["raised_by"]) for f in listed] == [
         ("F1", "P_kr", "PuttingDown", "PUTDOWN", "P_c0")
