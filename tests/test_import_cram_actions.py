@@ -28,6 +28,7 @@ from tests.knowrob import KR, LOGS, ln, need, owl_log, performed_task
 
 CRAM_DIR = LOGS / "robots" / "cram" / "pick-and-place"
 CRAM = CRAM_DIR / "cram_log.owl"
+CRAM_NS = "http://knowrob.org/kb/cram_log.owl#"
 METADATA = CRAM_DIR / "metadata.xml"
 SHERLOCK = LOGS / "robots" / "robosherlock" / "table-top-scene" / "cram_log.owl"
 PF1 = LOGS / "simulation" / "pancakemaking_full" / "pf_1.owl"
@@ -139,8 +140,12 @@ def test_roles_are_role_classes_any_case(live):
     acted_on = {ln(s) for s, o in g.subject_objects(KR.objectActedOn) if o in objects or o in owned}
     assert acted_on
     for spelling in ("ObjectActedOn", "objectActedOn", "OBJECTACTEDON", "Patient"):
-        assert entities(query(live, {"actions": {"role": spelling}})) >= acted_on, spelling
-    assert entities(query(live, {"actions": {"role": "ObjectActedOn"}})) == acted_on
+        assert entities(query(live, {"actions": {"role": spelling, "nested": "all"}})) >= acted_on, spelling
+    assert entities(query(live, {"actions": {"role": "ObjectActedOn", "nested": "all"}})) == acted_on
+    # each task once: every acting level is in exactly one answer, as it or as one of its levels
+    answers = query(live, {"actions": {"role": "ObjectActedOn"}})
+    found = Counter(i for r in answers for i in {r["entity"], *(lv["id"] for lv in r.get("levels", ()))})
+    assert set(found) >= acted_on and all(found[i] == 1 for i in acted_on)
     rows = query(live, {"actions": {"type": "Grasping", "role": "objectActedOn"}})
     assert {o["role"] for r in rows for o in r["objects"]} == {"ObjectActedOn"}
 
@@ -166,11 +171,19 @@ def test_listings_filter_by_task_goal_and_class(live):
 def test_perception_log_is_perceiving(live):
     g = raw(SHERLOCK)
     uima = {ln(s) for s in g.subjects(rdflib.RDF.type, KR.UIMAPerception)}
-    perceiving = entities(query(live, {"actions": {"type": "Perceiving"}}, "sherlock"))
-    assert uima and uima <= perceiving
-    assert entities(query(live, {"actions": {"task": "UIMA-PERCEIVE"}}, "sherlock")) == uima
-    detected = query(live, {"actions": {"type": "Perceiving", "role": "DetectedObject"}}, "sherlock")
+    every_level = entities(query(live, {"actions": {"type": "Perceiving", "nested": "all"}}, "sherlock"))
+    assert uima and uima <= every_level
+    assert entities(query(live, {"actions": {"task": "UIMA-PERCEIVE", "nested": "all"}}, "sherlock")) == uima
+    detected = query(live, {"actions": {"type": "Perceiving", "role": "DetectedObject", "nested": "all"}}, "sherlock")
     assert {r["entity"] for r in detected} == {ln(s) for s in g.subjects(KR.perceptionResult, None)}
+    # SEE-OBJECT > REPLACEABLE-FUNCTION-SEE-OBJECT > CRAMPerceive > PerceivingObjects > UIMAPerception:
+    # one perception, five levels; by class and by task each perception is one row holding its UIMA call
+    for find in ({"type": "Perceiving"}, {"task": "UIMA-PERCEIVE"}, {"type": "UIMAPerception"}):
+        rows = query(live, {"actions": find}, "sherlock")
+        held = [{lv["id"] for lv in r["levels"]} & uima for r in rows]
+        assert len(rows) == len(uima) and all(len(h) == 1 for h in held), find
+        assert set().union(*held) == uima
+        assert all(r["levels"][0]["id"] == r["entity"] and r["levels"][0]["task"] == "SEE-OBJECT" for r in rows)
 
 
 @pytest.mark.parametrize("path", [CRAM, SHERLOCK], ids=["pick-and-place", "robosherlock"])
@@ -442,3 +455,83 @@ def test_bad_metadata_is_a_pointed_problem(tmp_path, meta, pointer):
 def test_metadata_alone_is_not_a_log():
     with pytest.raises(InvalidMemory, match="only a metadata.xml"):
         import_files({"metadata.xml": META})
+
+
+# ----------------------------------------------------------------------------- each task once
+def descendants(g: rdflib.Graph, node) -> set:
+    out, todo = set(), list(g.objects(node, KR.subAction))
+    while todo:
+        child = todo.pop()
+        if child not in out:
+            out.add(child)
+            todo += list(g.objects(child, KR.subAction))
+    return out
+
+
+def test_each_perception_once_and_every_level_with_nested_all(live):
+    """CRAMPerceive (GOAL-PERCEIVE-OBJECT) holds the UIMAPerception it ran: one perception."""
+    g = raw(CRAM)
+    levels_in_log = {ln(s) for cls in (KR.CRAMPerceive, KR.UIMAPerception) for s in g.subjects(rdflib.RDF.type, cls)}
+    assert entities(query(live, {"actions": {"type": "Perceiving", "nested": "all"}})) == levels_in_log
+    rows = query(live, {"actions": {"type": "Perceiving"}})
+    held = [[lv["id"] for lv in r.get("levels") or [{"id": r["entity"]}]] for r in rows]
+    flat = [i for ids in held for i in ids]
+    assert sorted(flat) == sorted(levels_in_log)  # every level in exactly one answer
+    assert len(rows) < len(levels_in_log)
+    answers = {r["entity"] for r in rows}
+    node = {ln(s): s for s in g.subjects(rdflib.RDF.type, None)}
+    for r, ids in zip(rows, held, strict=True):
+        assert ids[0] == r["entity"]  # the outermost level answers
+        assert {ln(d) for d in descendants(g, node[r["entity"]])} >= set(ids[1:])
+        assert not answers & {ln(d) for d in descendants(g, node[r["entity"]])}  # never one inside another
+    by_task = query(live, {"actions": {"task": "UIMA-PERCEIVE"}})
+    assert {r["entity"] for r in by_task} <= answers
+    assert sorted(i for r in by_task for i in (lv["id"] for lv in r["levels"]) if i.startswith("UIMA")) == sorted(
+        ln(s) for s in g.subjects(rdflib.RDF.type, KR.UIMAPerception)
+    )
+
+
+def test_the_error_matrix_counts_each_failure_once_with_its_raiser(live):
+    g = raw(CRAM)
+    mid = live.ids["cram"]
+    failures = set(g.objects(None, KR.eventFailure))
+    matrix = live.get(f"/analytics/errors?memory={mid}").json()
+    assert matrix["total"] == len(failures)
+    raw_counts = Counter(ln(t) for f in failures for t in g.objects(f, rdflib.RDF.type) if ln(t) != "namedIndividual")
+    assert dict(zip(matrix["cols"], matrix["col_totals"], strict=True)) == raw_counts
+    cells = live.get(f"/analytics/errors/cell?memory={mid}").json()["items"]
+    assert sorted(c["failure"] for c in cells) == sorted(ln(f) for f in failures)
+    answering = {r["entity"] for r in query(live, {"actions": {}})}
+    for cell in cells:
+        naming = {ln(s) for s in g.subjects(KR.eventFailure, rdflib.URIRef(f"{CRAM_NS}{cell['failure']}"))}
+        assert cell["action"] in answering
+        assert {cell["action"], cell["raised_by"]} & naming, cell  # the action or its raiser recorded it
+    not_found = [c for c in cells if c["failure_type"] == "ObjectNotFound"]
+    assert {c["action_type"] for c in not_found} == {"Perceiving"}
+    # raised on the process-module construct performing a UIMA call, which a CRAMPerceive holds: the
+    # failure counts for the CRAMPerceive (the perception), the construct kept as its raiser
+    for c in not_found:
+        raiser = rdflib.URIRef(f"{CRAM_NS}{c['raised_by']}")
+        assert str(g.value(raiser, KR.taskContext)) == "GOAL-PERFORM-ON-PROCESS-MODULE"
+        assert str(g.value(rdflib.URIRef(f"{CRAM_NS}{c['action']}"), KR.taskContext)) == "GOAL-PERCEIVE-OBJECT"
+        assert raiser in descendants(g, rdflib.URIRef(f"{CRAM_NS}{c['action']}"))
+    (put,) = [c for c in cells if c["action_type"] == "PuttingDown"]
+    assert str(g.value(rdflib.URIRef(f"{CRAM_NS}{put['raised_by']}"), KR.taskContext)) == "GOAL-PERFORM"
+
+
+def test_the_base_at_the_end_of_each_put_down_is_one_row_each(live):
+    g = raw(CRAM)
+    ends = sorted(
+        float(ln(g.value(s, KR.endTime)).rsplit("_", 1)[1])
+        for s in g.subjects(KR.taskContext, None)
+        if str(g.value(s, KR.taskContext)) == "PUTDOWN"
+    )
+    for find in ({"type": "PuttingDown"}, {"task": "PUTDOWN"}):
+        r = live.post(
+            "/query",
+            json={"memory": live.ids["cram"], "find": {"actions": find}, "at": "end", "pose": {"frame": "base_link"}},
+        )
+        assert r.status_code == 200, r.text
+        rows = r.json()["rows"]
+        assert [row["time"] for row in rows] == ends, find
+        assert all(row["pose"] is None and row["pose_error"] for row in rows)  # the log has no tf: said, not guessed

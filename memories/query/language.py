@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from memories.poses import PoseError, PoseService
+from memories.query import levels
 from memories.query.narrative import (
     SOURCES,
     Selection,
@@ -52,7 +53,7 @@ Window = tuple[float, float]
 NARRATIVE = tuple(SOURCES)
 WHATS = (*NARRATIVE, "objects", "failures", "relations")
 #: filters `select` applies itself; the others are applied here
-SELECTION_FILTERS = ("type", "status", "object", "during", "occurs", "task", "goal")
+SELECTION_FILTERS = ("type", "status", "object", "during", "occurs", "task", "goal", "nested")
 DEFAULT_LIMIT = 1000
 #: row members kept from the item when present
 PASSTHROUGH = (
@@ -69,6 +70,10 @@ PASSTHROUGH = (
     "source",
     "agents",
     "raised_by",
+    "object_acted_on",
+    "unresolved",
+    "levels",
+    "nested_in",
     "calculus",
     "relation",
     "subject",
@@ -109,7 +114,14 @@ class MemoryContext:
     poses: Callable[[str], PoseService]
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     actions: dict[str, dict[str, Any]] = field(default_factory=dict)
+    view: levels.View | None = None
     _service: PoseService | None = None
+
+    def action_view(self) -> levels.View:
+        """The actions as recorded and as answered (`memories.query.levels`), made once."""
+        if self.view is None:
+            self.view = levels.View(self.actions.values())
+        return self.view
 
     @classmethod
     def load(cls, store: Store, memory_id: str, poses: Callable[[str], PoseService]) -> MemoryContext:
@@ -194,6 +206,20 @@ def part_of(ctx: MemoryContext, obj: Mapping[str, Any], whole: str) -> bool:
     return False
 
 
+def sub_of_level(ctx: MemoryContext, item: Mapping[str, Any], task: str, flt: Mapping[str, Any]) -> bool:
+    """Whether the item is a sub-item of an inner level of `task` (one task at several levels:
+    its answer stands for them all), unless every level is asked for (`nested: "all"`)."""
+    if flt.get("nested") == levels.ALL:
+        return False
+    inner = ctx.action_view().levels_of.get(task, ())[1:]
+    return parent_of(item) in inner
+
+
+def level_ids(item: Mapping[str, Any]) -> list[str]:
+    """Ids of the levels a task's answer folds in (`memories.query.levels`): asked by any, found."""
+    return [lv["id"] for lv in item.get("levels") or ()]
+
+
 def _ids(value: str | list[str]) -> set[str]:
     return {value} if isinstance(value, str) else set(value)
 
@@ -202,8 +228,8 @@ Predicate = Callable[[MemoryContext, Mapping[str, Any], Any, Mapping[str, Any]],
 
 #: filter name -> predicate(ctx, item, value, all filters); the SELECTION_FILTERS go to `select`
 FILTERS: dict[str, Predicate] = {
-    "id": lambda ctx, it, v, f: it.get("id") in _ids(v),
-    "parent": lambda ctx, it, v, f: parent_of(it) == v,
+    "id": lambda ctx, it, v, f: bool({it.get("id"), *level_ids(it)} & _ids(v)),
+    "parent": lambda ctx, it, v, f: parent_of(it) == v or sub_of_level(ctx, it, v, f),
     "descendant_of": lambda ctx, it, v, f: v in ancestors(ctx, it),
     "top_level": lambda ctx, it, v, f: (parent_of(it) is None) == v,
     "role": lambda ctx, it, v, f: bool(role_players(it, v, f.get("object"), ctx)),
@@ -234,7 +260,7 @@ def resolved_filters(ctx: MemoryContext, what: str, filters: Mapping[str, Any]) 
 def find_narrative(ctx: MemoryContext, what: str, flt: Mapping[str, Any]) -> list[dict[str, Any]]:
     sel = Selection(*(flt.get(k) for k in SELECTION_FILTERS))
     try:
-        items = select(ctx.store, ctx.memory_id, what, sel)
+        items = select(ctx.store, ctx.memory_id, what, sel, ctx.action_view())
     except UnknownName as exc:
         raise QueryError(f"/find/{what}/type", str(exc), suggestions=exc.suggestions) from None
     rows = [it for it in items if _rest(ctx, it, flt)]
@@ -262,9 +288,10 @@ def find_failures(ctx: MemoryContext, what: str, flt: Mapping[str, Any]) -> list
     if "action_type" in flt:
         classes = type_closure(flt["action_type"])
         rows = [f for f in rows if f["action_type"] in classes]
-    for key in ("task", "goal"):
-        if key in flt:
-            rows = [f for f in rows if text_matches(ctx.actions.get(f["action"], {}).get(key), flt[key])]
+    if "task" in flt:  # the failed task's, as its answer states it (any level's)
+        rows = [f for f in rows if text_matches(f.get("task"), flt["task"])]
+    if "goal" in flt:
+        rows = [f for f in rows if text_matches(ctx.actions.get(f["action"], {}).get("goal"), flt["goal"])]
     rows = [f for f in rows if _rest(ctx, f, flt)]
     # failure types come from the logs (CRAM's own classes), not the TBox: only the action's is checked
     if not rows and flt.get("action_type"):

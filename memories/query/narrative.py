@@ -6,15 +6,19 @@ know matches exactly, on the item's `type` or the log's own `original_type`), `o
 object id or type, `task` / `goal` the log's task context and goal (exact, any case, or a glob
 `PICK*`), `during` the *holds during* semantics (containment: the item covers the window) and
 `occurs` the *occurs during* semantics (closed intersection), both from `parsers.allen`.
+Actions are answered one per physical task (`memories.query.levels`: a task and the same-class
+task it consists of are one, answered by the outermost level, found through any level);
+`nested="all"` lists every level.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fnmatch import fnmatchcase
 from typing import Any
 
+from memories.query import levels
 from memories.store.base import Store
 from ontology.loader import canonical_class, is_a, known_class, subclasses, superclasses
 from parsers.allen import holds_during, occurs_during
@@ -40,6 +44,7 @@ class Selection:
     occurs: tuple[float, float] | None = None  # occurs during: closed intersection
     task: str | None = None  # task context: exact (any case) or a glob
     goal: str | None = None
+    nested: str | None = None  # "all": every level of a task, not each task once (`levels`)
 
 
 def type_closure(type_name: str) -> set[str]:
@@ -180,15 +185,17 @@ def roles_in(items: Iterable[dict[str, Any]]) -> set[str]:
     return {str(p["role"]) for it in items for p in it.get("participants") or [] if p.get("role")}
 
 
-def kept(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> tuple[list, dict]:
+def kept(
+    store: Store, memory_id: str, what: str, sel: Selection = Selection(), actions: levels.View | None = None
+) -> tuple[list, dict]:
     """((kind, item) of `what` matching `sel` in time order, the memory's objects by id): what
     `select` lists, before the listing rows are built (a page builds only its own), all of one
     version (`Store.consistent`). A type neither the ontology nor the memory knows raises
     `UnknownName`."""
-    return store.consistent(memory_id, lambda: _kept(store, memory_id, what, sel))
+    return store.consistent(memory_id, lambda: _kept(store, memory_id, what, sel, actions))
 
 
-def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list, dict]:
+def _kept(store: Store, memory_id: str, what: str, sel: Selection, actions: levels.View | None) -> tuple[list, dict]:
     objects = {o["id"]: o for o in store.items(memory_id, "objects")}
     types = type_closure(sel.type) if sel.type else None
     # a name the TBox lacks may be a log's own class (`BaseMovement`): matched in Python on
@@ -197,6 +204,10 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
     bounds = sel.occurs or sel.during
     found: list[tuple[str, dict[str, Any]]] = []
     for kind in SOURCES[what]:
+        if kind == "actions":
+            view = actions if actions is not None else levels.View(_recorded(store, memory_id, stored_types))
+            found += [(kind, it) for it in _actions(view, sel, types, objects)]
+            continue
         items = store.items(
             memory_id,
             kind,
@@ -218,9 +229,46 @@ def _kept(store: Store, memory_id: str, what: str, sel: Selection) -> tuple[list
     return found, objects
 
 
-def select(store: Store, memory_id: str, what: str, sel: Selection = Selection()) -> list[dict[str, Any]]:
-    """Items of `what` in memory `memory_id` matching `sel`, as listing rows in time order."""
-    found, objects = kept(store, memory_id, what, sel)
+def _recorded(store: Store, memory_id: str, types: set[str] | None) -> list[dict[str, Any]]:
+    """The actions a selection needs to know each task's levels: all of them, or with a type
+    the store can filter on, the actions of those types and the plan constructs above each up
+    to the nearest task (a level's task is of its own class, reached through constructs only)."""
+    if types is None:
+        return store.items(memory_id, "actions")
+    known = {a["id"]: a for a in store.items(memory_id, "actions", types=types)}
+    above = {a.get("parent") for a in known.values()} - known.keys() - {None}
+    while above:
+        got = store.items(memory_id, "actions", ids=sorted(above))
+        known.update((a["id"], a) for a in got)
+        above = {a.get("parent") for a in got if levels.is_structure(a)} - known.keys() - {None}
+    return list(known.values())
+
+
+def _actions(
+    view: levels.View, sel: Selection, types: set[str] | None, objects: dict[str, dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The actions matching `sel`, each task once (`levels.answering`: found when any of its
+    levels matches, its status being the answer's own), or every level (`nested="all"`)."""
+    if sel.nested == levels.ALL:
+        return [it for it in view.every_level if _keep(it, sel, types, objects, "actions")]
+    by_id = view.by_id
+    loose = replace(sel, status=None)
+    out = []
+    for it in view.answered:
+        if sel.status is not None and it.get("status") != sel.status:
+            continue
+        candidates = [it, *(by_id[lv["id"]] for lv in it.get("levels", ())[1:])]
+        if any(_keep(c, loose, types, objects, "actions") for c in candidates):
+            out.append(it)
+    return out
+
+
+def select(
+    store: Store, memory_id: str, what: str, sel: Selection = Selection(), actions: levels.View | None = None
+) -> list[dict[str, Any]]:
+    """Items of `what` in memory `memory_id` matching `sel`, as listing rows in time order;
+    `actions`: the memory's actions when the caller has read them all already (this revision's)."""
+    found, objects = kept(store, memory_id, what, sel, actions)
     return [row(kind, it, objects) for kind, it in found]
 
 
@@ -239,9 +287,11 @@ def failure_is_a(failure: dict[str, Any], type_name: str) -> bool:
 
 
 def failures(store: Store, memory_id: str, type_name: str | None = None) -> list[dict[str, Any]]:
-    """Every failure of the memory's actions: {id, type, action, action_type, time, handler}."""
+    """Every failure of the memory's actions: {id, type, action, action_type, time, handler}.
+    A failure of a nested level of a task is the task's (`levels`): `action` is the answering
+    level, `raised_by` the construct or level that recorded it."""
     out = []
-    for action in store.items(memory_id, "actions"):
+    for action in levels.answering(store.items(memory_id, "actions")):
         for f in action.get("failures") or []:
             if type_name is None or failure_is_a(f, type_name):
                 out.append(
