@@ -2,10 +2,13 @@
 
 `numpy.load` believes an archive: a 1 MB part of deflated zeros decompresses to gigabytes, and
 an `.npy` header claiming 2**40 elements allocates before it reads. Here the zip directory's
-declared sizes and every member's `.npy` header are checked against a byte budget *before*
-anything is decompressed, and each array is read into a buffer of exactly the size its header
-implies, from a member stream that zipfile itself stops at the declared size. So one upload
-costs at most `max_bytes` of array memory, whatever the archive says or holds.
+size and entry count are bounded before `zipfile` parses it (`memories.zipdir`), its declared
+sizes and every member's `.npy` header are checked against a byte budget *before* anything is
+decompressed, and each array is read into a buffer of exactly the size its header implies, in
+pieces of at most `inflate.PIECE` bytes (`ZipExtFile.readinto` would read the whole rest into a
+temporary first: twice the memory), from a member stream that zipfile itself stops at the
+declared size. So one upload costs at most `max_bytes` of array memory plus one piece, whatever
+the archive says or holds; `declared_bytes` tells the caller that figure before any reading.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from typing import BinaryIO
 import numpy as np
 from numpy.lib import format as npy
 
+from memories import zipdir
+from memories.inflate import PIECE
 from memories.validation import InvalidMemory, TooLarge, Violation
 
 #: members one archive may hold, and the largest `.npy` header accepted
@@ -51,11 +56,8 @@ def _refuse(name: str, detail: str) -> InvalidMemory:
     return InvalidMemory([Violation("", f"part {name!r}: {detail}")], TITLE)
 
 
-def _too_large(name: str, size: int, budget: int) -> TooLarge:
-    detail = (
-        f"part {name!r} decompresses to {size} bytes; the upload may hold {budget} bytes of arrays"
-        " (ROBOMEMORY_MAX_NPZ_BYTES)"
-    )
+def _too_large(name: str, size: int, budget: int, setting: str) -> TooLarge:
+    detail = f"part {name!r} decompresses to {size} bytes; the upload may hold {budget} bytes of arrays ({setting})"
     return TooLarge([Violation("", detail)], "Arrays too large")
 
 
@@ -77,20 +79,38 @@ def _header(f: BinaryIO, name: str, member: str) -> tuple[tuple[int, ...], bool,
     return tuple(int(n) for n in shape), fortran, dtype
 
 
-def read_npz(data: bytes | BinaryIO, name: str, max_bytes: int) -> dict[str, np.ndarray]:
-    """Arrays of an `.npz` part (a file is read in place), at most `max_bytes` of them in all."""
+def _open(data: bytes | BinaryIO, name: str) -> zipfile.ZipFile:
     source = io.BytesIO(data) if isinstance(data, bytes | bytearray) else data
     try:
+        zipdir.check(source, f"part {name!r}", MAX_MEMBERS)
         archive = zipfile.ZipFile(source)
+    except InvalidMemory as exc:
+        raise InvalidMemory(exc.problems, TITLE) from exc
     except UNREADABLE as exc:
         raise _refuse(name, f"not a readable .npz archive: {exc}") from exc
-    with archive:
+    members = archive.infolist()
+    if len(members) > MAX_MEMBERS:
+        archive.close()
+        raise _refuse(name, f"{len(members)} members (at most {MAX_MEMBERS})")
+    return archive
+
+
+def declared_bytes(data: bytes | BinaryIO, name: str) -> int:
+    """What an `.npz` part says it decompresses to (its directory's sizes), nothing decompressed."""
+    with _open(data, name) as archive:
+        return sum(m.file_size for m in archive.infolist())
+
+
+def read_npz(
+    data: bytes | BinaryIO, name: str, max_bytes: int, setting: str = "ROBOMEMORY_MAX_NPZ_BYTES"
+) -> dict[str, np.ndarray]:
+    """Arrays of an `.npz` part (a file is read in place), at most `max_bytes` of them in all
+    (`setting` names the bound to raise)."""
+    with _open(data, name) as archive:
         members = archive.infolist()
-        if len(members) > MAX_MEMBERS:
-            raise _refuse(name, f"{len(members)} members (at most {MAX_MEMBERS})")
         declared = sum(m.file_size for m in members)
         if declared > max_bytes:
-            raise _too_large(name, declared, max_bytes)
+            raise _too_large(name, declared, max_bytes, setting)
         out: dict[str, np.ndarray] = {}
         for member in members:
             if not member.filename:  # `is_dir` itself fails on it
@@ -114,7 +134,9 @@ def _read_member(archive: zipfile.ZipFile, member: zipfile.ZipInfo, name: str) -
             view = memoryview(arr).cast("B")
             got = 0
             while got < nbytes:
-                n = f.readinto(view[got:])
+                piece = f.read(min(PIECE, nbytes - got))
+                n = len(piece)
+                view[got : got + n] = piece
                 if not n:
                     raise _refuse(name, f"{member.filename!r} is truncated ({got} of {nbytes} bytes)")
                 got += n

@@ -62,6 +62,16 @@ class Limits:
 
     max_samples: int | None = None
     max_xml_entity_bytes: int = 16 * 1024 * 1024
+    #: bytes an import may decompress or unpack to (bag and MCAP chunks, archive members)
+    max_decompressed_bytes: int | None = None
+    #: decompressed bytes per uploaded byte, beyond `decompression_allowance` (None: no ratio bound)
+    max_decompression_ratio: float | None = None
+    #: bytes any upload may decompress to whatever its ratio
+    decompression_allowance: int = 64 * 1024 * 1024
+    #: bytes one bag or MCAP chunk (or compressed message) may decompress to: the reader holds it whole
+    max_chunk_bytes: int | None = None
+    #: members one archive (a zipped or tarred bag folder) may hold
+    max_archive_members: int = 10_000
 
 
 def text_problem(text: str) -> str | None:

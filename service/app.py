@@ -11,6 +11,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.routing import APIRoute
 from fastapi_offline import FastAPIOffline
 
+from memories import scratch
 from memories.store.base import Store
 from service import openapi, problems
 from service.auth import PUBLIC, authorize, role
@@ -58,6 +59,7 @@ def public_docs(app: FastAPI, docs: tuple[str, ...] = DOCS) -> None:
 
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
     settings = settings or Settings()
+    scratch.sweep()  # what imports killed mid-way (kill -9, OOM) left in the temp directory
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -60,6 +60,21 @@ class Settings(BaseSettings):
     max_samples: int = Field(50_000_000, gt=0)
     #: bytes the `.npz` parts of one upload may decompress to (checked before decompressing)
     max_npz_bytes: int = Field(2 * GiB, gt=0)
+    #: bytes one import may decompress and unpack to in all: ROS 1 bag chunks (bz2, lz4), MCAP
+    #: chunks (zstd, lz4), ROS 2 per-file/per-message zstd, zip/tar members (streamed, charged as they appear)
+    max_decompressed_bytes: int = Field(2 * GiB, gt=0)
+    #: decompressed bytes per uploaded byte, beyond `decompression_allowance`: an upload (import
+    #: or `.npz` parts) may decompress to at most ratio x its size + allowance
+    max_decompression_ratio: float = Field(100.0, gt=0)
+    #: bytes any upload may decompress to whatever its ratio
+    decompression_allowance: int = Field(64 * MiB, ge=0)
+    #: bytes one bag or MCAP chunk (or one compressed ROS 2 message) may decompress to (read whole)
+    max_chunk_bytes: int = Field(256 * MiB, gt=0)
+    #: members one zipped or tarred bag folder may hold
+    max_archive_members: int = Field(10_000, gt=0)
+    #: decoded `.npz` array bytes all uploads in this process may hold at once; an upload that
+    #: would pass it waits for others: 503 with Retry-After (413 when it alone is larger)
+    max_inflight_bytes: int = Field(4 * GiB, gt=0)
     #: bytes the DTD entities of one XML file may expand to (nested and external ones are refused)
     max_xml_entity_bytes: int = Field(16 * MiB, gt=0)
     #: highest trajectory resampling rate, Hz

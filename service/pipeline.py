@@ -58,7 +58,7 @@ def _read(fmt: str, files: Mapping[str, Part], name: str | None, options: Mappin
     try:
         if not importer.reads_paths:  # XML logs and their metadata: no unsafe DTD gets to a parser
             screen_xml({k: as_bytes(v) for k, v in files.items()}, limits.max_xml_entity_bytes)
-        return importer.run(files, name, **options)
+        return importer.run(files, name, limits=limits, **options)
     except InvalidMemory:
         raise
     except Exception as exc:  # noqa: BLE001 - logged with its traceback, answered as a 422

@@ -235,3 +235,126 @@ def unix_seconds(value: Any) -> float:
         aware = value if value.tzinfo else value.replace(tzinfo=UTC)
         return aware.timestamp()
     return float(value)
+
+
+# --------------------------------------------------------------------------- compressed bags and bombs
+
+ROS1_COMPRESSION = {"bz2": "BZ2", "lz4": "LZ4"}
+STRING_TYPE = "std_msgs/msg/String"
+
+
+def compressed_ros1_bag(
+    path: Path, codec: str, messages: Iterable[tuple[str, int, Any]], *, chunk_bytes: int = 1 << 20
+) -> Path:
+    """A ROS 1 bag of `messages` with `codec` (bz2, lz4) chunks of about `chunk_bytes` each."""
+    from rosbags.rosbag1 import Writer
+
+    store = typestore(True)
+    target = path.with_suffix(".bag")
+    writer = Writer(target)
+    writer.set_compression(getattr(Writer.CompressionFormat, ROS1_COMPRESSION[codec]))
+    writer.chunk_threshold = chunk_bytes
+    connections: dict[str, Any] = {}
+    with writer:
+        for topic, record_ns, msg in messages:
+            conn = connections.get(topic)
+            if conn is None:
+                conn = connections[topic] = writer.add_connection(topic, type_name(msg), typestore=store)
+            writer.write(conn, record_ns, store.serialize_ros1(msg, type_name(msg)))
+    return target
+
+
+def padding(ros1: bool, t: float, size: int) -> Any:
+    """A `std_msgs/String` of `size` zero characters: what a compressed bomb is made of."""
+    return typestore(ros1).types[STRING_TYPE](data="\0" * size)
+
+
+def ros1_bomb(path: Path, codec: str, inflated: int) -> Path:
+    """A small ROS 1 bag whose one `codec` chunk decompresses to about `inflated` bytes: one tf
+    message and a string of zeros, in one chunk."""
+    m = Messages(True)
+    tf = m.tf_message([Tf(1.0, "map", "base", (0, 0, 0), (0, 0, 0, 1))])
+    msgs = [("/tf", 1_000_000_000, tf), ("/junk", 1_000_000_001, padding(True, 1.0, inflated))]
+    return compressed_ros1_bag(path, codec, msgs, chunk_bytes=inflated + (1 << 20))
+
+
+def many_transforms_bag(path: Path, codec: str, count: int, per_message: int = 100) -> Path:
+    """A ROS 1 bag of `count` identical transforms (one stamp: all but one are tf2 repeats),
+    `per_message` to a message, `codec` chunks: tiny compressed, millions of samples read."""
+    m = Messages(True)
+    tf = m.tf_message([Tf(1.0, "map", "base", (0, 0, 0), (0, 0, 0, 1))] * per_message)
+    msgs = (("/tf", 1_000_000_000 + k, tf) for k in range(count // per_message))
+    return compressed_ros1_bag(path, codec, msgs, chunk_bytes=8 << 20)
+
+
+def _mcap_records(data: bytes, start: int, end: int) -> Iterable[tuple[int, bytes]]:
+    pos = start
+    while pos < end:
+        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
+        yield op, data[pos + 9 : pos + 9 + length]
+        pos += 9 + length
+
+
+def _mcap_record(op: int, body: bytes) -> bytes:
+    return bytes([op]) + len(body).to_bytes(8, "little") + body
+
+
+def _mcap_compress(codec: str, data: bytes) -> bytes:
+    if codec == "lz4":
+        import lz4.frame
+
+        return lz4.frame.compress(data)
+    if codec == "zstd":
+        from backports import zstd
+
+        return zstd.compress(data)
+    return data
+
+
+def mcap_chunked(src: Path, dst: Path, codec: str, *, extra: bytes = b"", declared: int | None = None) -> Path:
+    """`src` (an uncompressed MCAP file rosbags wrote) rewritten with its messages in one `codec`
+    chunk (lz4, zstd, "" for none) and no summary: readers scan it. `extra` bytes are appended
+    inside the chunk (a bomb's padding: records of opcode 0 the readers skip); `declared` is
+    the uncompressed size the chunk claims (default: the true one)."""
+    data = src.read_bytes()
+    header_len = int.from_bytes(data[9:17], "little")
+    data_start = 8 + 9 + header_len
+    summary = int.from_bytes(data[-37 + 9 : -37 + 17], "little")
+    data_end = summary or len(data) - 37
+    top, inner = [], []
+    for op, body in _mcap_records(data, data_start, data_end):
+        if op in (0x03, 0x04):
+            top.append(_mcap_record(op, body))
+        elif op == 0x06:
+            comp_len = int.from_bytes(body[28:32], "little")
+            records_at = 32 + comp_len + 8
+            for iop, ibody in _mcap_records(body, records_at, len(body)):
+                if iop in (0x03, 0x04, 0x05):
+                    (top if iop != 0x05 else inner).append(_mcap_record(iop, ibody))
+    plain = b"".join(inner)
+    if extra:
+        plain += _mcap_record(0x00, extra)
+    packed = _mcap_compress(codec, plain)
+    name = codec.encode()
+    chunk = (
+        (0).to_bytes(8, "little")
+        + (2**62).to_bytes(8, "little")
+        + (len(plain) if declared is None else declared).to_bytes(8, "little")
+        + (0).to_bytes(4, "little")
+        + len(name).to_bytes(4, "little")
+        + name
+        + len(packed).to_bytes(8, "little")
+        + packed
+    )
+    out = data[:data_start] + b"".join(top) + _mcap_record(0x06, chunk) + _mcap_record(0x0F, b"\0\0\0\0")
+    footer = _mcap_record(0x02, b"\0" * 20)
+    dst.write_bytes(out + footer + b"\x89MCAP0\r\n")
+    return dst
+
+
+def mcap_bomb(tmp: Path, codec: str, inflated: int) -> Path:
+    """A small single `.mcap` whose one `codec` chunk holds a tf message and `inflated` zero bytes."""
+    m = Messages(False)
+    tf = m.tf_message([Tf(1.0, "map", "base", (0, 0, 0), (0, 0, 0, 1))])
+    plain = write_bag(tmp / "plain", "mcap", [("/tf", 1_000_000_000, tf)])
+    return mcap_chunked(plain, tmp / f"bomb-{codec}.mcap", codec, extra=b"\0" * inflated)

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -36,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from memories.scratch import scratch_dir
 from memories.validation import InvalidMemory, Violation
 
 Imported = tuple[dict[str, Any], dict[str, np.ndarray]]
@@ -79,7 +79,7 @@ class Importer:
             return self.read({k: as_bytes(v) for k, v in files.items()}, name, **mine)
         if all(isinstance(v, Path) for v in files.values()):
             return self.read(dict(files), name, **mine)
-        with tempfile.TemporaryDirectory(prefix="robomemory-parts-") as tmp:
+        with scratch_dir("parts") as tmp:
             return self.read(spooled(files, Path(tmp)), name, **mine)
 
     def identifying(self, files: Mapping[str, Part]) -> list[Part]:

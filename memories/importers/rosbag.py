@@ -33,9 +33,6 @@ from __future__ import annotations
 import math
 import re
 import shutil
-import tarfile
-import tempfile
-import zipfile
 from array import array
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -46,9 +43,11 @@ from typing import Any
 
 import numpy as np
 
-from memories.importers import Imported, Importer, Part, content_id
+from memories.importers import Imported, Importer, Part, archives, bag_chunks, content_id
 from memories.importers.knowrob_mongodump import QUATERNION_REPAIR_TOLERANCE, frame_name
-from memories.validation import InvalidMemory, Violation, pointer
+from memories.inflate import Budget
+from memories.scratch import scratch_dir
+from memories.validation import InvalidMemory, Limits, TooLarge, Violation, pointer
 
 FORMAT = "robomemory/1"
 NAME = "rosbag"
@@ -186,19 +185,29 @@ class TfStats:
 
 
 class Accumulator:
-    """Samples per frame as they stream in; `series()` sorts and splits them once at the end."""
+    """Samples per frame as they stream in; `series()` sorts and splits them once at the end.
 
-    def __init__(self) -> None:
+    At most `max_samples` are taken (ROBOMEMORY_MAX_SAMPLES): the bound is checked as each
+    sample arrives, so a bag of millions of transforms is refused after the first one too many,
+    not after all of them are held (repeated stamps count: they are read before tf2's rule
+    drops them)."""
+
+    def __init__(self, max_samples: int | None = None) -> None:
         self.frames: dict[str, FrameSamples] = {}
         self.parent_names: list[str] = []
         self._parent_ids: dict[str, int] = {}
         self.stats = TfStats()
+        self.count = 0
+        self.max_samples = max_samples if max_samples is not None else math.inf
 
     def add(self, frame: str, parent: str, row: Sequence[float], static: bool, where: Where) -> None:
         """One sample `(t, x, y, z, qx, qy, qz, qw)`; finiteness is checked once per frame in
         `series` (this is the hot loop: nothing here that can wait)."""
         if frame == parent:
             raise InvalidMemory([Violation(pointer(*where), f"frame {frame!r} is its own parent")], TITLE)
+        self.count += 1
+        if self.count > self.max_samples:
+            raise self._too_many(where)
         pid = self._parent_ids.get(parent)
         if pid is None:
             pid = self._parent_ids[parent] = len(self.parent_names)
@@ -210,6 +219,13 @@ class Accumulator:
         samples.rows.extend(row)
         samples.parents.append(pid)
         samples.static.append(static)
+
+    def _too_many(self, where: Where) -> TooLarge:
+        detail = (
+            f"the bag holds more than {self.max_samples} pose samples, the most one upload may hold "
+            "(ROBOMEMORY_MAX_SAMPLES; counted while reading); nothing stored"
+        )
+        return TooLarge([Violation(pointer(*where), detail)], "Too many samples")
 
     def span(self) -> tuple[float, float]:
         """(first dynamic stamp, last stamp) of the finite samples (inf, -inf when none)."""
@@ -389,23 +405,46 @@ def _foreign_tf(connections: Sequence[Any]) -> list[Violation]:
     ]
 
 
+def budget_of(files: Sequence[Path], limits: Limits) -> Budget:
+    """The byte budget of one import: what its files may decompress and unpack to in all."""
+    return Budget.of(
+        sum(f.stat().st_size for f in files if f.is_file()),
+        most=limits.max_decompressed_bytes,
+        ratio=limits.max_decompression_ratio,
+        allowance=limits.decompression_allowance,
+    )
+
+
 def read_bag(
-    path: str | Path, topics: Sequence[str] = (), *, name: str | None = None, progress: Progress | None = None
+    path: str | Path,
+    topics: Sequence[str] = (),
+    *,
+    name: str | None = None,
+    progress: Progress | None = None,
+    limits: Limits | None = None,
+    budget: Budget | None = None,
 ) -> Imported:
-    """v1 document and `.npz`-named pose arrays from a bag on disk (file or folder)."""
+    """v1 document and `.npz`-named pose arrays from a bag on disk (file or folder). With
+    `limits`, every chunk the reader will decompress is first streamed against the budget
+    (`bag_chunks`), and samples are counted as they are read."""
     from rosbags.highlevel import AnyReader
 
     path = Path(path)
     paths = _bag_paths(path)
     label = path.name if name is None else name  # "": unnamed upload, named for its start time
     choices = [TopicChoice.parse(t) for t in topics if t.strip()]
+    limits = limits or Limits()
+    budget = budget or budget_of(bag_files(paths), limits)
+    if budget.bounded or limits.max_chunk_bytes is not None:
+        most = limits.max_chunk_bytes if limits.max_chunk_bytes is not None else budget.limit
+        bag_chunks.check_paths(paths, bag_chunks.Bounds(budget, most))
     try:
         reader = AnyReader(paths, default_typestore=_typestore_for(path))
         reader.open()
     except Exception as exc:  # noqa: BLE001 - every reader failure is a bad bag
         raise _unreadable(label, exc) from exc
     try:
-        return _read_open(reader, paths, label, choices, progress)
+        return _read_open(reader, paths, label, choices, progress, limits.max_samples)
     finally:
         try:
             reader.close()
@@ -413,7 +452,9 @@ def read_bag(
             pass
 
 
-def _read_open(reader, paths, label: str, choices: Sequence[TopicChoice], progress: Progress | None) -> Imported:
+def _read_open(
+    reader, paths, label: str, choices: Sequence[TopicChoice], progress: Progress | None, max_samples: int | None
+) -> Imported:
     topic_infos = reader.topics
     problems = _choose_topics(topic_infos, choices)
     if problems:
@@ -438,7 +479,7 @@ def _read_open(reader, paths, label: str, choices: Sequence[TopicChoice], progre
     total = sum(c.msgcount for c in wanted)
     if progress is not None:
         progress(0, total)
-    acc = Accumulator()
+    acc = Accumulator(max_samples)
     tf_children: set[str] = set()
     topic_frames: dict[str, set[str]] = {}
     count = 0
@@ -592,27 +633,7 @@ def _document(reader, paths, label, acc: Accumulator, topic_infos, choices, topi
 
 
 def _safe_member(name: str) -> PurePosixPath | None:
-    p = PurePosixPath(name.replace("\\", "/"))
-    if p.is_absolute() or ".." in p.parts or not p.parts:
-        return None
-    return p
-
-
-def _extract(archive: Path, into: Path) -> None:
-    """Unpack a zip or tar of a bag folder; members that would land outside `into` are skipped."""
-    if zipfile.is_zipfile(archive):
-        with zipfile.ZipFile(archive) as z:
-            for info in z.infolist():
-                member = _safe_member(info.filename)
-                if member is None or info.is_dir():
-                    continue
-                target = into / member
-                target.parent.mkdir(parents=True, exist_ok=True)
-                with z.open(info) as src, target.open("wb") as dst:
-                    shutil.copyfileobj(src, dst)
-        return
-    with tarfile.open(archive) as t:
-        t.extractall(into, filter="data")
+    return archives.member_path(name)
 
 
 def _bag_root(folder: Path) -> Path:
@@ -626,13 +647,18 @@ def _bag_root(folder: Path) -> Path:
 
 
 @contextmanager
-def materialised(files: Mapping[str, Path]) -> Iterator[Path]:
+def materialised(
+    files: Mapping[str, Path], budget: Budget | None = None, limits: Limits | None = None
+) -> Iterator[Path]:
     """The uploaded parts (name -> file on disk) laid out as a bag path rosbags can open.
 
     One part is a bag file (its kind from its first bytes, whatever it is called) or an archive
-    of a bag folder; several parts are the files of one ROS 2 folder (`metadata.yaml`, storage files).
+    of a bag folder (unpacked within `budget` and the limits' member count: `archives`); several
+    parts are the files of one ROS 2 folder (`metadata.yaml`, storage files).
     """
-    with tempfile.TemporaryDirectory(prefix="robomemory-bag-") as tmp:
+    limits = limits or Limits()
+    budget = budget or budget_of(list(files.values()), limits)
+    with scratch_dir("bag") as tmp:
         root = Path(tmp) / "bag"
         root.mkdir()
         if len(files) == 1:
@@ -646,7 +672,11 @@ def materialised(files: Mapping[str, Path]) -> Iterator[Path]:
                 yield target
                 return
             if is_archive(head):
-                _extract(src, root)
+                scratch = Path(tmp) / "layer"
+                scratch.mkdir()
+                archives.unpack(src, root, budget, limits.max_archive_members, scratch, name or "the archive")
+                for leftover in scratch.iterdir():
+                    leftover.unlink()
                 yield _bag_root(root)
                 return
             raise InvalidMemory(
@@ -676,12 +706,22 @@ def _link_or_copy(src: Path, target: Path) -> None:
 
 
 def import_paths(
-    files: Mapping[str, Path], name: str | None = None, *, topics: Sequence[str] = (), progress: Progress | None = None
+    files: Mapping[str, Path],
+    name: str | None = None,
+    *,
+    topics: Sequence[str] = (),
+    progress: Progress | None = None,
+    limits: Limits | None = None,
 ) -> Imported:
     """The registry's `read`: parts on disk (REST spools bodies to temporary files, the CLI
-    passes the files themselves), one bag or the files of one ROS 2 bag folder."""
-    with materialised(files) as bag:
-        return read_bag(bag, topics, name=name or _default_name(files, bag), progress=progress)
+    passes the files themselves), one bag or the files of one ROS 2 bag folder. One byte budget
+    (from the parts' size and `limits`) covers unpacking an archive and every chunk inside."""
+    limits = limits or Limits()
+    budget = budget_of(list(files.values()), limits)
+    with materialised(files, budget, limits) as bag:
+        return read_bag(
+            bag, topics, name=name or _default_name(files, bag), progress=progress, limits=limits, budget=budget
+        )
 
 
 def _default_name(files: Mapping[str, Path], bag: Path) -> str:
@@ -706,6 +746,6 @@ IMPORTER = Importer(
     import_paths,
     identity=identity,
     reads_paths=True,
-    options=frozenset({"topics", "progress"}),
+    options=frozenset({"topics", "progress", "limits"}),
     role="poses",
 )

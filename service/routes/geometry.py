@@ -49,23 +49,23 @@ async def upload_geometry(memory_id: str, request: Request, store: StoreDep, rep
     `contacts`). The memory is re-stored with relations and ESEC re-derived in one atomic write;
     on any problem nothing changes."""
     require_memory(store, memory_id)
-    raw, arrays = await read_json_upload(request, "geometry", "multipart upload needs a `geometry` JSON part")
-    try:
-        body = GeometryBody.model_validate(raw)
-    except ValidationError as exc:
-        raise Problem.from_pydantic(exc.errors(), "Invalid geometry upload") from None
-    if not replace and not body.geometry and not body.contacts:
-        raise Problem.at(422, "Nothing to upload", "/geometry", "no geometry tracks or contacts given")
+    async with read_json_upload(request, "geometry", "multipart upload needs a `geometry` JSON part") as (raw, arrays):
+        try:
+            body = GeometryBody.model_validate(raw)
+        except ValidationError as exc:
+            raise Problem.from_pydantic(exc.errors(), "Invalid geometry upload") from None
+        if not replace and not body.geometry and not body.contacts:
+            raise Problem.at(422, "Nothing to upload", "/geometry", "no geometry tracks or contacts given")
 
-    def store_it() -> dict[str, Any]:
-        memory = pipeline.ingest_geometry(store, memory_id, body.geometry, body.contacts, arrays, replace=replace)
-        # A delete may win the race right after our write: the memory is gone, say so (404).
-        counts = require_memory(store, memory_id)["counts"]
-        return {
-            "id": memory_id,
-            "geometry": len(memory.geometry),
-            "contacts": len(memory.items("contacts")),
-            "counts": {k: counts.get(k, 0) for k in ("geometry_samples", "relations", "esec")},
-        }
+        def store_it() -> dict[str, Any]:
+            memory = pipeline.ingest_geometry(store, memory_id, body.geometry, body.contacts, arrays, replace=replace)
+            # A delete may win the race right after our write: the memory is gone, say so (404).
+            counts = require_memory(store, memory_id)["counts"]
+            return {
+                "id": memory_id,
+                "geometry": len(memory.geometry),
+                "contacts": len(memory.items("contacts")),
+                "counts": {k: counts.get(k, 0) for k in ("geometry_samples", "relations", "esec")},
+            }
 
-    return await run_in_threadpool(store_it)
+        return await run_in_threadpool(store_it)

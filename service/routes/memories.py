@@ -95,14 +95,14 @@ def created(memory_id: str) -> JSONResponse:
 async def upload(
     request: Request, store: StoreDep, caller: CallerDep, replace: bool = False, visibility: Visibility = None
 ) -> JSONResponse:
-    doc, arrays = await read_memory_upload(request)
-    # validation, derivation and the store write take seconds for big uploads: off the event
-    # loop, so /health and readers keep answering meanwhile
-    memory_id = await run_in_threadpool(
-        lambda: pipeline.ingest_document(
-            store, doc, arrays, replace=replace, access=caller.access(visibility), limits=limits(request)
+    async with read_memory_upload(request) as (doc, arrays):
+        # validation, derivation and the store write take seconds for big uploads: off the event
+        # loop, so /health and readers keep answering meanwhile (the arrays stay reserved till then)
+        memory_id = await run_in_threadpool(
+            lambda: pipeline.ingest_document(
+                store, doc, arrays, replace=replace, access=caller.access(visibility), limits=limits(request)
+            )
         )
-    )
     return created(memory_id)
 
 

@@ -1,0 +1,341 @@
+"""Every compressed chunk of a bag, checked against the upload's byte budget before `rosbags` reads it.
+
+`rosbags` decompresses a chunk whole and in memory (`bz2.decompress`, `lz4.frame.decompress`,
+`zstd.decompress`) and compares sizes afterwards, so one 27 KB bz2 chunk can take gigabytes
+before anything is refused. Here each chunk the reader will open is found the way the reader
+finds it — ROS 1: the chunk positions of the bag's chunk-info records (ROS bag 2.0 format);
+MCAP: the chunk-index records of the summary and the chunk records of the data section (MCAP
+spec) — and streamed through `memories.inflate` piece by piece: its output is charged to the
+budget and may not pass `most_per_chunk` nor the size the chunk declares. Only then does the
+reader run, on chunks known to fit. ROS 2 folders: each storage file, after its own per-file
+zstd layer (`compression_mode: file`) when it has one; per-message zstd is checked per message
+(`.db3`).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from collections.abc import Iterator
+from contextlib import closing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+from memories.inflate import Budget, UnknownCodec, blocks_of, drain, pieces
+from memories.validation import InvalidMemory, TooLarge, Violation
+
+TITLE = "Invalid ROS bag"
+#: ROS 1 chunk `compression` values -> codec names of `memories.inflate`
+ROS1_CODECS = {"none": None, "bz2": "bz2", "lz4": "lz4"}
+#: MCAP chunk `compression` values -> codec names
+MCAP_CODECS = {"": None, "lz4": "lz4", "zstd": "zstd"}
+#: a ROS 1 record header (connection headers carry message definitions) may be this large
+MAX_HEADER = 16 << 20
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class Damaged(ValueError):
+    """The bag's structure is not what its format says (a 422: the reader would fail too)."""
+
+
+@dataclass(frozen=True)
+class Bounds:
+    budget: Budget
+    most_per_chunk: int
+    setting: str = "ROBOMEMORY_MAX_CHUNK_BYTES"
+
+
+def check_paths(paths: list[Path], bounds: Bounds) -> None:
+    """Check every storage file of a bag path (`rosbag.read_bag`'s `paths`)."""
+    for path in paths:
+        if path.is_dir():
+            _check_folder(path, bounds)
+        else:
+            check_file(path, bounds)
+
+
+def check_file(path: Path, bounds: Bounds) -> None:
+    with path.open("rb") as f:
+        head = f.read(len(ROS1_MAGIC))
+        f.seek(0)
+        try:
+            if head.startswith(ROS1_MAGIC):
+                _check_ros1(f, path.name, bounds)
+            elif head.startswith(MCAP_MAGIC):
+                _check_mcap(f, path.name, bounds)
+        except (Damaged, struct.error, UnknownCodec, OSError, EOFError, ValueError, RuntimeError) as exc:
+            if isinstance(exc, InvalidMemory):
+                raise
+            raise InvalidMemory(
+                [Violation("", f"{path.name}: the bag cannot be read ({exc}); it may be corrupt; nothing stored")],
+                TITLE,
+            ) from exc
+
+
+def _chunk(
+    f: BinaryIO,
+    codec_name: str,
+    codecs: dict[str, str | None],
+    size: int,
+    declared: int | None,
+    what: str,
+    bounds: Bounds,
+) -> None:
+    """One chunk of `size` compressed bytes at the file's position, `declared` bytes decompressed."""
+    if codec_name not in codecs:
+        raise Damaged(f"{what}: compression {codec_name!r} is not supported")
+    codec = codecs[codec_name]
+    most = bounds.most_per_chunk if declared is None else min(bounds.most_per_chunk, declared)
+    if declared is not None and declared > bounds.most_per_chunk:
+        raise _chunk_too_large(what, declared, bounds)
+    if codec is None:  # stored: nothing expands, but the reader holds `size` bytes of it at once
+        if size > bounds.most_per_chunk:
+            raise _chunk_too_large(what, size, bounds)
+        return
+    try:
+        got = drain(codec, blocks_of(f, size), bounds.budget, what, most=bounds.most_per_chunk)
+    except TooLarge:
+        raise
+    except Exception as exc:  # noqa: BLE001 - every codec error of a damaged chunk
+        raise Damaged(f"{what}: {codec_name} data is damaged ({type(exc).__name__}: {exc})") from exc
+    if got > most:
+        raise Damaged(f"{what} decompresses to {got} bytes, more than the {most} it declares")
+
+
+def _chunk_too_large(what: str, size: int, bounds: Bounds) -> TooLarge:
+    detail = (
+        f"{what} holds {size} bytes decompressed; one chunk may hold {bounds.most_per_chunk} "
+        f"({bounds.setting}); nothing stored"
+    )
+    return TooLarge([Violation("", detail)], "Bag chunk too large")
+
+
+# --------------------------------------------------------------------------- ROS 1
+
+
+def _u32(f: BinaryIO) -> int:
+    data = f.read(4)
+    if len(data) != 4:
+        raise Damaged("the file ends inside a record")
+    return int.from_bytes(data, "little")
+
+
+def _ros1_header(f: BinaryIO) -> dict[str, bytes]:
+    size = _u32(f)
+    if size > MAX_HEADER:
+        raise Damaged(f"a record header of {size} bytes")
+    data = f.read(size)
+    if len(data) != size:
+        raise Damaged("the file ends inside a record header")
+    fields: dict[str, bytes] = {}
+    pos = 0
+    while pos < size:
+        n = int.from_bytes(data[pos : pos + 4], "little")
+        pos += 4
+        name, sep, value = data[pos : pos + n].partition(b"=")
+        if not sep or pos + n > size:
+            raise Damaged("a record header field cannot be parsed")
+        fields[name.decode("latin-1")] = value
+        pos += n
+    return fields
+
+
+def _uint(fields: dict[str, bytes], name: str) -> int:
+    value = fields.get(name)
+    if value is None:
+        raise Damaged(f"a record lacks its {name!r} field")
+    return int.from_bytes(value, "little")
+
+
+def _check_ros1(f: BinaryIO, name: str, bounds: Bounds) -> None:
+    """The chunks the reader opens: those the chunk-info records of the index name."""
+    f.readline()
+    bag = _ros1_header(f)
+    index_pos, conn_count, chunk_count = _uint(bag, "index_pos"), _uint(bag, "conn_count"), _uint(bag, "chunk_count")
+    if index_pos == 0 or chunk_count == 0:
+        return  # not indexed (the reader refuses it) or empty
+    f.seek(index_pos)
+    for _ in range(conn_count):
+        _ros1_header(f)
+        f.seek(_u32(f), 1)
+    positions = []
+    for _ in range(chunk_count):
+        info = _ros1_header(f)
+        positions.append(_uint(info, "chunk_pos"))
+        f.seek(4 + 8 * _uint(info, "count"), 1)
+    for k, pos in enumerate(positions):
+        f.seek(pos)
+        chunk = _ros1_header(f)
+        size = _u32(f)
+        compression = chunk.get("compression", b"").decode("latin-1")
+        declared = _uint(chunk, "size") if "size" in chunk else None
+        _chunk(f, compression, ROS1_CODECS, size, declared, f"{name}: chunk {k} ({compression})", bounds)
+
+
+# --------------------------------------------------------------------------- MCAP
+
+
+def _u64(data: bytes, at: int) -> int:
+    return int.from_bytes(data[at : at + 8], "little")
+
+
+def _records(f: BinaryIO, start: int, end: int) -> Iterator[tuple[int, int, int]]:
+    """(opcode, body offset, body length) of the top-level records in [start, end)."""
+    f.seek(start)
+    pos = start
+    while pos < end:
+        head = f.read(9)
+        if len(head) != 9:
+            raise Damaged("the file ends inside a record")
+        op, length = head[0], _u64(head, 1)
+        yield op, pos + 9, length
+        pos += 9 + length
+        f.seek(pos)
+
+
+def _string(data: bytes, at: int) -> tuple[str, int]:
+    n = int.from_bytes(data[at : at + 4], "little")
+    return data[at + 4 : at + 4 + n].decode("utf-8", "replace"), at + 4 + n
+
+
+def _check_mcap(f: BinaryIO, name: str, bounds: Bounds) -> None:
+    """Chunks as the reader finds them: the summary's chunk indexes (where the reader seeks) and
+    the data section's chunk records (the scans it falls back on)."""
+    f.seek(0, 2)
+    size = f.tell()
+    if size < 8 + 9 + 37:
+        raise Damaged("too short for an MCAP file")
+    f.seek(8)
+    op, start, length = next(_records(f, 8, 9))
+    if op != 0x01:
+        raise Damaged("no header record")
+    data_start = start + length
+    f.seek(size - 37)
+    footer = f.read(37)
+    summary_start = _u64(footer, 9)
+    footer_start = size - 37
+    data_end = summary_start if summary_start and data_start <= summary_start <= footer_start else footer_start
+    chunks = 0
+    for op, at, length in _records(f, data_start, data_end):
+        if op != 0x06:
+            continue
+        f.seek(at)
+        fixed = f.read(28)
+        declared = _u64(fixed, 16)
+        comp_len = int.from_bytes(f.read(4), "little")
+        compression = f.read(comp_len).decode("utf-8", "replace")
+        compressed = int.from_bytes(f.read(8), "little")
+        if 28 + 4 + comp_len + 8 + compressed > length:
+            raise Damaged("compressed data exceeds its chunk record boundary")
+        _chunk(
+            f,
+            compression,
+            MCAP_CODECS,
+            compressed,
+            declared,
+            f"{name}: chunk {chunks} ({compression or 'none'})",
+            bounds,
+        )
+        chunks += 1
+    if not summary_start or data_end != summary_start:
+        return
+    k = 0
+    f.seek(summary_start)
+    while True:
+        op_byte = f.read(1)
+        if not op_byte or op_byte[0] in (0x02, 0x0E):
+            return
+        length = int.from_bytes(f.read(8), "little")
+        body_at = f.tell()
+        if op_byte[0] == 0x08:
+            if length > MAX_HEADER:
+                raise Damaged("a chunk index record is too large")
+            rec = f.read(length)
+            offset = _u64(rec, 16)
+            n = int.from_bytes(rec[32:36], "little")
+            compression, at = _string(rec, 36 + n + 8)
+            compressed, declared = _u64(rec, at), _u64(rec, at + 8)
+            f.seek(offset + 9 + 40 + len(compression))
+            what = f"{name}: indexed chunk {k} ({compression or 'none'})"
+            _chunk(f, compression, MCAP_CODECS, compressed, declared, what, bounds)
+            k += 1
+        f.seek(body_at + length)
+
+
+# --------------------------------------------------------------------------- ROS 2 folders
+
+
+def _metadata(folder: Path) -> dict:
+    from ruamel.yaml import YAML
+
+    try:
+        doc = YAML(typ="safe").load((folder / "metadata.yaml").read_text())
+        info = doc["rosbag2_bagfile_information"]
+    except Exception:  # noqa: BLE001 - the reader says what is wrong with the metadata
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _check_folder(folder: Path, bounds: Bounds) -> None:
+    """A ROS 2 folder: its storage files, through their per-file zstd layer if they have one."""
+    info = _metadata(folder) if (folder / "metadata.yaml").exists() else {}
+    mode = str(info.get("compression_mode") or "").lower()
+    files = [folder / Path(str(p)).name for p in info.get("relative_file_paths") or []]
+    files = [p for p in files if p.is_file()] or sorted(p for p in folder.iterdir() if p.is_file())
+    for path in files:
+        if mode == "file":
+            _check_zstd_file(path, bounds)
+        elif mode == "message" and path.suffix == ".db3":
+            _check_db3_messages(path, bounds)
+        elif mode == "message":
+            raise InvalidMemory(
+                [
+                    Violation(
+                        "",
+                        f"{path.name}: per-message compression is read from .db3 storage only; "
+                        "recompress the bag with MCAP chunk compression (ros2 bag convert)",
+                    )
+                ],
+                TITLE,
+            )
+        else:
+            check_file(path, bounds)
+
+
+def _check_zstd_file(path: Path, bounds: Bounds) -> None:
+    """A storage file under its own zstd layer: unpacked into a scratch file (charged to the
+    budget) so the storage inside is checked as well, then removed."""
+    from memories.scratch import scratch_dir
+
+    with scratch_dir("bag") as tmp, path.open("rb") as src:
+        inner = Path(tmp) / path.stem
+        with inner.open("wb") as out:
+            try:
+                for piece in pieces("zstd", blocks_of(src)):
+                    bounds.budget.take(len(piece), f"{path.name} (zstd)")
+                    out.write(piece)
+            except TooLarge:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a damaged zstd layer
+                raise InvalidMemory(
+                    [Violation("", f"{path.name}: its zstd layer is damaged ({exc}); nothing stored")], TITLE
+                ) from exc
+        check_file(inner, bounds)
+
+
+def _check_db3_messages(path: Path, bounds: Bounds) -> None:
+    """Per-message zstd in SQLite storage: each message streamed against the bounds."""
+    try:
+        with closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
+            for k, (data,) in enumerate(db.execute("SELECT data FROM messages")):
+                what = f"{path.name}: message {k} (zstd)"
+                try:
+                    drain("zstd", [bytes(data)], bounds.budget, what, most=bounds.most_per_chunk)
+                except TooLarge:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - damaged message data
+                    raise InvalidMemory([Violation("", f"{what} is damaged ({exc}); nothing stored")], TITLE) from exc
+    except sqlite3.Error:
+        return  # not readable as SQLite: the reader says so
