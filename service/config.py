@@ -65,7 +65,7 @@ class Settings(BaseSettings):
     max_decompressed_bytes: int = Field(2 * GiB, gt=0)
     #: decompressed bytes per uploaded byte, beyond `decompression_allowance`: an upload (import
     #: or `.npz` parts) may decompress to at most ratio x its size + allowance
-    max_decompression_ratio: float = Field(100.0, gt=0)
+    max_decompression_ratio: float = Field(32.0, gt=0)
     #: bytes any upload may decompress to whatever its ratio
     decompression_allowance: int = Field(64 * MiB, ge=0)
     #: bytes one bag or MCAP chunk (or one compressed ROS 2 message) may decompress to (read whole)

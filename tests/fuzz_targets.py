@@ -1,12 +1,16 @@
-"""Fuzz targets for the importers (JSON v1, KnowRob OWL, `.npz` parts) and their strategies.
+"""Fuzz targets for the importers (JSON v1, KnowRob OWL, `.npz` parts, compressed ROS bags and
+zipped/tarred bag folders) and their strategies.
 
 Each target takes bytes and goes the whole way a REST upload goes - decode or import, screen,
 validate, derive - and fails only when something other than a refusal escapes: an
 `InvalidMemory` (a 4xx problem) or a valid memory are both fine, any other exception is a crash
 (a 500). The strategies mutate valid seeds (bit flips, byte insertions and deletions, splices of
 other seeds, structural JSON replacements) so that the inputs stay close enough to the formats
-to reach the parsers. `tests/test_fuzz.py` runs them briefly in the suite; `bench/fuzz.py` runs
-them for as long as it is told.
+to reach the parsers. The bag seeds have compressed chunks (ROS 1 bz2 and lz4, MCAP zstd and
+lz4) and the archive seeds are a zip and a tar.gz of a bag folder; bombs of each (a chunk or
+member of zeros far past `BAG_LIMITS`) are seeds too, so mutations of them probe the byte budget.
+`tests/test_fuzz.py` runs them briefly in the suite; `bench/fuzz.py` runs them for as long as it
+is told and reports each target's peak memory per input.
 """
 
 from __future__ import annotations
@@ -14,7 +18,12 @@ from __future__ import annotations
 import copy
 import io
 import json
+import tarfile
+import tempfile
+import zipfile
 from collections.abc import Callable
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +37,17 @@ from tests.factories import memory_doc
 
 LIMITS = Limits(max_samples=100_000, max_xml_entity_bytes=1 << 20)
 NPZ_BUDGET = 16 << 20
+#: what a fuzzed bag or archive may decompress to: bombs are refused within these
+BAG_LIMITS = Limits(
+    max_samples=100_000,
+    max_decompressed_bytes=32 << 20,
+    max_decompression_ratio=100.0,
+    decompression_allowance=8 << 20,
+    max_chunk_bytes=16 << 20,
+    max_archive_members=64,
+)
+#: how far a bomb seed expands (past every bound of `BAG_LIMITS`)
+BOMB_BYTES = 40 << 20
 
 OWL_SEED = b"""<?xml version="1.0" encoding="utf-8"?>
 <!DOCTYPE rdf:RDF [
@@ -117,10 +137,76 @@ def ingest_npz(data: bytes) -> None:
     parsers.derive(memory)
 
 
+def _tf(ros1: bool) -> list:
+    from tests import bags
+
+    m = bags.Messages(ros1)
+    return [
+        ("/tf", int((1 + k) * 1e9), m.tf_message([bags.Tf(1.0 + k, "map", "base", (k, 0, 0), (0, 0, 0, 1))]))
+        for k in range(8)
+    ]
+
+
+@cache
+def bag_seeds() -> dict[str, bytes]:
+    """Small valid bags with compressed chunks, and bombs of each codec."""
+    from tests import bags
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        plain = bags.write_bag(d / "plain", "mcap", _tf(False))
+        files = {
+            "bz2.bag": bags.compressed_ros1_bag(d / "bz2", "bz2", _tf(True), chunk_bytes=300),
+            "lz4.bag": bags.compressed_ros1_bag(d / "lz4", "lz4", _tf(True), chunk_bytes=300),
+            "zstd.mcap": bags.mcap_chunked(plain, d / "zstd.mcap", "zstd"),
+            "lz4.mcap": bags.mcap_chunked(plain, d / "lz4.mcap", "lz4"),
+            "bomb-bz2.bag": bags.ros1_bomb(d / "bomb-bz2", "bz2", BOMB_BYTES),
+            "bomb-lz4.bag": bags.ros1_bomb(d / "bomb-lz4", "lz4", BOMB_BYTES),
+            "bomb-zstd.mcap": bags.mcap_bomb(d, "zstd", BOMB_BYTES),
+            "bomb-lz4.mcap": bags.mcap_bomb(d, "lz4", BOMB_BYTES),
+        }
+        return {name: path.read_bytes() for name, path in files.items()}
+
+
+@cache
+def archive_seeds() -> dict[str, bytes]:
+    """A bag folder zipped and tarred (gz), and archives of zero files past the budget."""
+    seeds = bag_seeds()
+    folder = {"run/run_0.mcap": seeds["zstd.mcap"]}
+    zeros = {f"run/z{k}.db3": bytes(BOMB_BYTES // 4) for k in range(4)}
+    out = {}
+    for label, members in (("", folder), ("bomb-", zeros)):
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for name, data in members.items():
+                z.writestr(name, data)
+        out[f"{label}bag.zip"] = buf.getvalue()
+        buf = io.BytesIO()
+        with tarfile.open(fileobj=buf, mode="w:gz") as t:
+            for name, data in members.items():
+                info = tarfile.TarInfo(name)
+                info.size = len(data)
+                t.addfile(info, io.BytesIO(data))
+        out[f"{label}bag.tar.gz"] = buf.getvalue()
+    return out
+
+
+def ingest_bag(data: bytes) -> None:
+    """Import a (mutated) compressed bag, or a zipped or tarred bag folder, as a raw body of
+    `POST /memories/import?format=rosbag` is imported (its kind from its first bytes)."""
+    try:
+        memory = pipeline.imported("rosbag", {"upload": data}, limits=BAG_LIMITS)
+    except InvalidMemory:
+        return
+    parsers.derive(memory)
+
+
 TARGETS: dict[str, tuple[Callable[[bytes], None], Callable[[], bytes]]] = {
     "json": (ingest_json, json_seed),
     "owl": (ingest_owl, lambda: OWL_SEED),
     "npz": (ingest_npz, npz_seed),
+    "bag": (ingest_bag, lambda: bag_seeds()["bz2.bag"]),
+    "archive": (ingest_bag, lambda: archive_seeds()["bag.zip"]),
 }
 
 
@@ -199,6 +285,9 @@ def inputs(name: str) -> st.SearchStrategy[bytes]:
     """What to feed target `name`: mutations of its seed (and structural ones for JSON)."""
     seed = TARGETS[name][1]()
     strategy = mutated(seed)
+    if name in ("bag", "archive"):
+        seeds = sorted((bag_seeds() if name == "bag" else archive_seeds()).items())
+        strategy = st.sampled_from([data for _, data in seeds]).flatmap(mutated)
     if name == "json":
         strategy = st.one_of(strategy, structured_json(), mutated(seed, 2).map(lambda b: b[: len(b) // 2]))
     if name == "owl":

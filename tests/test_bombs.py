@@ -132,7 +132,7 @@ def test_many_chunks_within_the_chunk_bound_still_meet_the_budget(store: SQLiteS
     with client(store, max_decompressed_bytes=10 * MiB) as c:
         body = problem(post_file(c, bag), 413)
         assert "ROBOMEMORY_MAX_DECOMPRESSED_BYTES" in body["detail"]
-    with client(store, decompression_allowance=MiB) as c:  # 100 x 60 KB + 1 MiB: the ratio binds
+    with client(store, decompression_allowance=MiB) as c:  # 32 x 60 KB + 1 MiB: the ratio binds
         body = problem(post_file(c, bag), 413)
         assert "ROBOMEMORY_MAX_DECOMPRESSION_RATIO" in body["detail"]
         assert c.get("/memories").json()["total"] == 0
@@ -151,26 +151,34 @@ def test_mcap_chunk_bombs_honest_or_lying(store: SQLiteStore, tmp_path: Path, co
         assert c.get("/memories").json()["total"] == 0
 
 
-@pytest.mark.parametrize("codec", ["bz2", "lz4", "zstd-mcap", "lz4-mcap", "ros2-storage-zstd"])
+def zipped_ros2(tmp_path: Path, mode: str, messages: list, plugin: str = "MCAP") -> Path:
+    """A ROS 2 folder written with rosbags' zstd compression `mode` (STORAGE: MCAP chunks, FILE:
+    each storage file), zipped."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    folder = tmp_path / f"ros2-{mode.lower()}"
+    writer = Writer(folder, version=9, storage_plugin=getattr(StoragePlugin, plugin))
+    writer.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
+    store_ = bags.typestore(False)
+    conns: dict[str, object] = {}
+    with writer:
+        for topic, ns, msg in messages:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, bags.type_name(msg), typestore=store_)
+            writer.write(conns[topic], ns, store_.serialize_cdr(msg, bags.type_name(msg)))
+    archive = tmp_path / f"{folder.name}.zip"
+    with zipfile.ZipFile(archive, "w") as z:
+        for f in folder.iterdir():
+            z.write(f, f"{folder.name}/{f.name}")
+    return archive
+
+
+@pytest.mark.parametrize("codec", ["bz2", "lz4", "zstd-mcap", "lz4-mcap", "ros2-storage-zstd", "ros2-file-zstd"])
 def test_compressed_bags_within_bounds_import_whole(store: SQLiteStore, tmp_path: Path, codec: str) -> None:
     if codec in ("bz2", "lz4"):
         bag = bags.compressed_ros1_bag(tmp_path / "ok", codec, tf_messages(True), chunk_bytes=200)
-    elif codec == "ros2-storage-zstd":
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-
-        folder = tmp_path / "ros2"
-        writer = Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        store_ = bags.typestore(False)
-        with writer:
-            conn = writer.add_connection("/tf", bags.TF_TYPE, typestore=store_)
-            for _, ns, msg in tf_messages(False):
-                writer.write(conn, ns, store_.serialize_cdr(msg, bags.TF_TYPE))
-        archive = tmp_path / "ros2.zip"
-        with zipfile.ZipFile(archive, "w") as z:
-            for f in folder.iterdir():
-                z.write(f, f"ros2/{f.name}")
-        bag = archive
+    elif codec.startswith("ros2-"):
+        bag = zipped_ros2(tmp_path, codec.split("-")[1].upper(), tf_messages(False))
     else:
         plain = bags.write_bag(tmp_path / "p", "mcap", tf_messages(False))
         bag = bags.mcap_chunked(plain, tmp_path / "ok.mcap", codec.split("-")[0])
@@ -181,6 +189,22 @@ def test_compressed_bags_within_bounds_import_whole(store: SQLiteStore, tmp_path
         assert "base" in json.dumps(frames)
         pose = c.get(f"/memories/{r.json()['id']}/pose?frame=base&relative_to=map&at=3").json()
         assert pose["position"][0] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("plugin", ["MCAP", "SQLITE3"])
+def test_a_ros2_folder_under_file_zstd_is_unpacked_within_the_budget(
+    store: SQLiteStore, tmp_path: Path, plugin: str
+) -> None:
+    """Zipped, per-file zstd, then storage: three layers, one budget; rosbags' own unpacking
+    (an unnamed temporary copy) never runs."""
+    msgs = tf_messages(False, 1) + [("/junk", int(2e9), bags.padding(False, 2.0, 24 * MiB))]
+    bomb = zipped_ros2(tmp_path, "FILE", msgs, plugin)
+    assert bomb.stat().st_size < 200_000
+    with client(store, max_decompressed_bytes=16 * MiB) as c:
+        body = problem(post_file(c, bomb), 413)
+        assert "(zstd)" in body["detail"] and "ROBOMEMORY_MAX_DECOMPRESSED_BYTES" in body["detail"]
+        assert c.get("/memories").json()["total"] == 0
+    assert leftovers() == []
 
 
 def test_samples_are_counted_while_reading(store: SQLiteStore, tmp_path: Path) -> None:

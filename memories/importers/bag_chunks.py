@@ -7,17 +7,18 @@ finds it — ROS 1: the chunk positions of the bag's chunk-info records (ROS bag
 MCAP: the chunk-index records of the summary and the chunk records of the data section (MCAP
 spec) — and streamed through `memories.inflate` piece by piece: its output is charged to the
 budget and may not pass `most_per_chunk` nor the size the chunk declares. Only then does the
-reader run, on chunks known to fit. ROS 2 folders: each storage file, after its own per-file
-zstd layer (`compression_mode: file`) when it has one; per-message zstd is checked per message
-(`.db3`).
+reader run, on chunks known to fit. ROS 2 folders: each storage file; a folder under per-file
+zstd (`compression_mode: file`) is unpacked here, charged as it is written, into a scratch
+folder the reader then reads as an uncompressed bag (so the reader makes no unbounded, unnamed
+copy of its own); per-message zstd is checked per message (`.db3`).
 """
 
 from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Iterator
-from contextlib import closing
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -47,13 +48,20 @@ class Bounds:
     setting: str = "ROBOMEMORY_MAX_CHUNK_BYTES"
 
 
-def check_paths(paths: list[Path], bounds: Bounds) -> None:
-    """Check every storage file of a bag path (`rosbag.read_bag`'s `paths`)."""
-    for path in paths:
-        if path.is_dir():
-            _check_folder(path, bounds)
-        else:
-            check_file(path, bounds)
+@contextmanager
+def checked(paths: Sequence[Path], bounds: Bounds, *, scan: bool = True) -> Iterator[list[Path]]:
+    """The bag paths to open (`rosbag.read_bag`'s `paths`), every storage file checked (`scan`):
+    the same paths, or for a folder under per-file zstd its unpacked copy (removed afterwards)."""
+    with ExitStack() as stack:
+        out = []
+        for path in paths:
+            if path.is_dir():
+                out.append(_check_folder(path, bounds, stack, scan))
+            else:
+                if scan:
+                    check_file(path, bounds)
+                out.append(path)
+        yield out
 
 
 def check_file(path: Path, bounds: Bounds) -> None:
@@ -278,16 +286,19 @@ def _metadata(folder: Path) -> dict:
     return info if isinstance(info, dict) else {}
 
 
-def _check_folder(folder: Path, bounds: Bounds) -> None:
-    """A ROS 2 folder: its storage files, through their per-file zstd layer if they have one."""
+def _check_folder(folder: Path, bounds: Bounds, stack: ExitStack, scan: bool) -> Path:
+    """A ROS 2 folder: its storage files checked; under per-file zstd, unpacked (within the budget)
+    into a scratch folder with the metadata saying so, which is what gets read."""
     info = _metadata(folder) if (folder / "metadata.yaml").exists() else {}
     mode = str(info.get("compression_mode") or "").lower()
+    if mode == "file":
+        return _unpacked(folder, info, bounds, stack)
+    if not scan:
+        return folder
     files = [folder / Path(str(p)).name for p in info.get("relative_file_paths") or []]
     files = [p for p in files if p.is_file()] or sorted(p for p in folder.iterdir() if p.is_file())
     for path in files:
-        if mode == "file":
-            _check_zstd_file(path, bounds)
-        elif mode == "message" and path.suffix == ".db3":
+        if mode == "message" and path.suffix == ".db3":
             _check_db3_messages(path, bounds)
         elif mode == "message":
             raise InvalidMemory(
@@ -302,27 +313,52 @@ def _check_folder(folder: Path, bounds: Bounds) -> None:
             )
         else:
             check_file(path, bounds)
+    return folder
 
 
-def _check_zstd_file(path: Path, bounds: Bounds) -> None:
-    """A storage file under its own zstd layer: unpacked into a scratch file (charged to the
-    budget) so the storage inside is checked as well, then removed."""
+def _unpacked(folder: Path, info: dict, bounds: Bounds, stack: ExitStack) -> Path:
+    """A folder under per-file zstd as an uncompressed folder in scratch, each file charged as it
+    is written and then checked as storage; its metadata names the unpacked files, no compression."""
+    from ruamel.yaml import YAML
+
     from memories.scratch import scratch_dir
 
-    with scratch_dir("bag") as tmp, path.open("rb") as src:
-        inner = Path(tmp) / path.stem
-        with inner.open("wb") as out:
-            try:
-                for piece in pieces("zstd", blocks_of(src)):
-                    bounds.budget.take(len(piece), f"{path.name} (zstd)")
-                    out.write(piece)
-            except TooLarge:
-                raise
-            except Exception as exc:  # noqa: BLE001 - a damaged zstd layer
-                raise InvalidMemory(
-                    [Violation("", f"{path.name}: its zstd layer is damaged ({exc}); nothing stored")], TITLE
-                ) from exc
+    target = Path(stack.enter_context(scratch_dir("bag"))) / folder.name
+    target.mkdir()
+    names = [Path(str(p)).name for p in info.get("relative_file_paths") or []]
+    for name in names:
+        source = folder / name
+        if not source.is_file():
+            continue  # the reader says which file is missing
+        inner = target / Path(name).stem
+        _unzstd(source, inner, bounds)
         check_file(inner, bounds)
+    yaml = YAML(typ="safe")
+    doc = yaml.load((folder / "metadata.yaml").read_text())
+    meta = doc["rosbag2_bagfile_information"]
+    meta["relative_file_paths"] = [Path(n).stem for n in names]
+    meta["compression_mode"] = ""
+    meta["compression_format"] = ""
+    for entry in meta.get("files") or []:
+        if isinstance(entry, dict) and "path" in entry:
+            entry["path"] = Path(str(entry["path"])).stem
+    with (target / "metadata.yaml").open("w") as out:
+        yaml.dump(doc, out)
+    return target
+
+
+def _unzstd(path: Path, inner: Path, bounds: Bounds) -> None:
+    with path.open("rb") as src, inner.open("wb") as out:
+        try:
+            for piece in pieces("zstd", blocks_of(src)):
+                bounds.budget.take(len(piece), f"{path.name} (zstd)")
+                out.write(piece)
+        except TooLarge:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a damaged zstd layer
+            raise InvalidMemory(
+                [Violation("", f"{path.name}: its zstd layer is damaged ({exc}); nothing stored")], TITLE
+            ) from exc
 
 
 def _check_db3_messages(path: Path, bounds: Bounds) -> None:

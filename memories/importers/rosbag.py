@@ -435,21 +435,21 @@ def read_bag(
     choices = [TopicChoice.parse(t) for t in topics if t.strip()]
     limits = limits or Limits()
     budget = budget or budget_of(bag_files(paths), limits)
-    if budget.bounded or limits.max_chunk_bytes is not None:
-        most = limits.max_chunk_bytes if limits.max_chunk_bytes is not None else budget.limit
-        bag_chunks.check_paths(paths, bag_chunks.Bounds(budget, most))
-    try:
-        reader = AnyReader(paths, default_typestore=_typestore_for(path))
-        reader.open()
-    except Exception as exc:  # noqa: BLE001 - every reader failure is a bad bag
-        raise _unreadable(label, exc) from exc
-    try:
-        return _read_open(reader, paths, label, choices, progress, limits.max_samples)
-    finally:
+    most = limits.max_chunk_bytes if limits.max_chunk_bytes is not None else budget.limit
+    bounded = budget.bounded or limits.max_chunk_bytes is not None
+    with bag_chunks.checked(paths, bag_chunks.Bounds(budget, most), scan=bounded) as readable:
         try:
-            reader.close()
-        except Exception:  # noqa: BLE001,S110 - closing a broken bag must not hide the real error
-            pass
+            reader = AnyReader(readable, default_typestore=_typestore_for(path))
+            reader.open()
+        except Exception as exc:  # noqa: BLE001 - every reader failure is a bad bag
+            raise _unreadable(label, exc) from exc
+        try:
+            return _read_open(reader, paths, label, choices, progress, limits.max_samples)
+        finally:
+            try:
+                reader.close()
+            except Exception:  # noqa: BLE001,S110 - closing a broken bag must not hide the real error
+                pass
 
 
 def _read_open(
