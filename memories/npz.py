@@ -119,6 +119,13 @@ def read_npz(
                 continue
             if not member.filename.endswith(".npy"):
                 raise _refuse(name, f"{member.filename!r} is not an .npy array")
+            if member.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                # zipfile decompresses bzip2 and lzma reads without a bound; numpy writes neither
+                raise _refuse(
+                    name,
+                    f"{member.filename!r} is compressed with method {member.compress_type} "
+                    "(stored and deflate are read, as numpy writes them)",
+                )
             out[member.filename[: -len(".npy")]] = _read_member(archive, member, name)
     return out
 

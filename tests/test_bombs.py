@@ -489,3 +489,27 @@ def test_scratch_of_a_killed_import_is_removed_at_start_up(
     unrelated = tmp_path / "robomemory-notes.txt"
     unrelated.write_text("not ours")
     assert scratch.sweep(tmp_path) == [] and unrelated.exists()
+
+
+def lying_bzip2_zip(actual: int, declared: int, name: str = "bag/a.db3") -> bytes:
+    """A zip of one bzip2 member of `actual` zeros whose directory says it holds `declared`."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_BZIP2) as z, z.open(name, "w", force_zip64=False) as f:
+        for _ in range(actual // MiB):
+            f.write(bytes(MiB))
+    data = bytearray(buf.getvalue())
+    for signature, at in ((b"PK\x01\x02", 24), (b"PK\x03\x04", 22)):
+        k = data.rfind(signature)
+        data[k + at : k + at + 4] = declared.to_bytes(4, "little")
+    return bytes(data)
+
+
+def test_zip_bzip2_members_are_streamed_not_read_whole(tmp_path: Path) -> None:
+    """zipfile decompresses a bzip2 read without bound; such members are streamed here."""
+    with pytest.raises(InvalidMemory, match="more than the 100 bytes it declares"):
+        unpack(tmp_path / "a", lying_bzip2_zip(64 * MiB, 100), limit=32 * MiB)
+    assert written(tmp_path / "a" / "into") <= 100 + inflate.PIECE
+    honest = lying_bzip2_zip(2 * MiB, 2 * MiB)
+    assert written(unpack(tmp_path / "b", honest)) == 2 * MiB
+    with pytest.raises(InvalidMemory, match="compressed with method 12"):
+        npz.read_npz(lying_bzip2_zip(MiB, MiB, "p/t.npy"), "b.npz", 2**30)

@@ -24,7 +24,7 @@ from pathlib import Path, PurePosixPath
 from typing import IO, Any, BinaryIO
 
 from memories import zipdir
-from memories.inflate import Budget, copy_into
+from memories.inflate import Budget, blocks_of, copy_into, pieces
 from memories.validation import InvalidMemory, TooLarge, Violation
 
 TITLE = "Archive not accepted"
@@ -109,9 +109,40 @@ def _unzip(archive: Path, into: Path, budget: Budget, max_members: int, name: st
             for info in members:
                 if info.is_dir():
                     continue
+                what = f"{name}: member {info.filename!r}"
+                if info.flag_bits & 0x1:
+                    raise _refused(name, f"member {info.filename!r} is encrypted")
                 target = _target(into, info.filename, name)
-                with z.open(info) as src, target.open("wb") as dst:
-                    copy_into(src, dst, budget, f"{name}: member {info.filename!r}")
+                with target.open("wb") as dst:
+                    if info.compress_type in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                        with z.open(info) as src:  # zipfile bounds each deflate step by the read size
+                            copy_into(src, dst, budget, what)
+                    elif info.compress_type == zipfile.ZIP_BZIP2:
+                        _bunzip_member(f, info, dst, budget, what)
+                    else:
+                        raise _refused(
+                            name,
+                            f"member {info.filename!r} uses compression method {info.compress_type}; "
+                            "stored, deflate and bzip2 members are read",
+                        )
+
+
+def _bunzip_member(f: BinaryIO, info: zipfile.ZipInfo, dst: BinaryIO, budget: Budget, what: str) -> None:
+    """A bzip2 member streamed by piece: zipfile decompresses each read of such a member without
+    a bound (one read of compressed zeros may be gigabytes), so its raw bytes are read here, from
+    after its local header (APPNOTE 4.3.7), and decompressed through `memories.inflate`."""
+    f.seek(info.header_offset)
+    local = f.read(30)
+    if len(local) != 30 or local[:4] != b"PK\x03\x04":
+        raise zipfile.BadZipFile(f"{what}: no local header")
+    f.seek(info.header_offset + 30 + int.from_bytes(local[26:28], "little") + int.from_bytes(local[28:30], "little"))
+    got = 0
+    for piece in pieces("bz2", blocks_of(f, info.compress_size)):
+        got += len(piece)
+        if got > info.file_size:
+            raise zipfile.BadZipFile(f"{what} holds more than the {info.file_size} bytes it declares")
+        budget.take(len(piece), what)
+        dst.write(piece)
 
 
 def _plain_tar(archive: Path, budget: Budget, scratch: Path, name: str) -> Path:
