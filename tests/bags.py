@@ -358,3 +358,16 @@ def mcap_bomb(tmp: Path, codec: str, inflated: int) -> Path:
     tf = m.tf_message([Tf(1.0, "map", "base", (0, 0, 0), (0, 0, 0, 1))])
     plain = write_bag(tmp / "plain", "mcap", [("/tf", 1_000_000_000, tf)])
     return mcap_chunked(plain, tmp / f"bomb-{codec}.mcap", codec, extra=b"\0" * inflated)
+
+
+def interleaved_ros1_bag(path: Path, codec: str, per_chunk: int, chunk_bytes: int = 64 << 10) -> Path:
+    """Two `codec` chunks whose message times interleave (odd stamps in the first, even in the
+    second): a reader visiting messages in time order decompresses a chunk for every message."""
+    m = Messages(True)
+
+    def tf(k: int) -> tuple[str, int, Any]:
+        t = 1.0 + k * 0.001
+        return ("/tf", round(t * 1e9), m.tf_message([Tf(t, "map", "base", (k, 0, 0), (0, 0, 0, 1))]))
+
+    msgs = [tf(2 * k + 1) for k in range(per_chunk)] + [tf(2 * k) for k in range(per_chunk)]
+    return compressed_ros1_bag(path, codec, msgs, chunk_bytes=chunk_bytes)

@@ -513,3 +513,16 @@ def test_zip_bzip2_members_are_streamed_not_read_whole(tmp_path: Path) -> None:
     assert written(unpack(tmp_path / "b", honest)) == 2 * MiB
     with pytest.raises(InvalidMemory, match="compressed with method 12"):
         npz.read_npz(lying_bzip2_zip(MiB, MiB, "p/t.npy"), "b.npz", 2**30)
+
+
+def test_chunks_the_reader_would_decompress_over_and_over_are_charged(store: SQLiteStore, tmp_path: Path) -> None:
+    """Two chunks whose message times interleave: in time order the reader decompresses one per
+    message (1,200 times for a 30 KB bag); every re-read is charged, so it is a 413 at once."""
+    bag = bags.interleaved_ros1_bag(tmp_path / "mixed", "bz2", 600, chunk_bytes=60_000)
+    with pytest.raises(TooLarge, match="read 1200 times over"):
+        rosbag.read_bag(bag, limits=Limits(max_decompressed_bytes=16 * MiB))
+    with client(store, max_decompressed_bytes=16 * MiB) as c:
+        body = problem(post_file(c, bag), 413)
+        assert "times over" in body["detail"] and c.get("/memories").json()["total"] == 0
+    ordered = bags.compressed_ros1_bag(tmp_path / "ordered", "bz2", tf_messages(True, 300), chunk_bytes=2000)
+    assert rosbag.read_bag(ordered, limits=Limits(max_decompressed_bytes=MiB))[0]["poses"]  # in order: charged once

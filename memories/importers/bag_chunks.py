@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
+import numpy as np
+
 from memories.inflate import Budget, UnknownCodec, blocks_of, drain, pieces
 from memories.validation import InvalidMemory, TooLarge, Violation
 
@@ -90,8 +92,9 @@ def _chunk(
     declared: int | None,
     what: str,
     bounds: Bounds,
-) -> None:
-    """One chunk of `size` compressed bytes at the file's position, `declared` bytes decompressed."""
+) -> int:
+    """One chunk of `size` compressed bytes at the file's position, `declared` bytes decompressed:
+    the bytes it holds decompressed."""
     if codec_name not in codecs:
         raise Damaged(f"{what}: compression {codec_name!r} is not supported")
     codec = codecs[codec_name]
@@ -101,7 +104,7 @@ def _chunk(
     if codec is None:  # stored: nothing expands, but the reader holds `size` bytes of it at once
         if size > bounds.most_per_chunk:
             raise _chunk_too_large(what, size, bounds)
-        return
+        return size
     try:
         got = drain(codec, blocks_of(f, size), bounds.budget, what, most=bounds.most_per_chunk)
     except TooLarge:
@@ -110,6 +113,7 @@ def _chunk(
         raise Damaged(f"{what}: {codec_name} data is damaged ({type(exc).__name__}: {exc})") from exc
     if got > most:
         raise Damaged(f"{what} decompresses to {got} bytes, more than the {most} it declares")
+    return got if codec is not None else size
 
 
 def _chunk_too_large(what: str, size: int, bounds: Bounds) -> TooLarge:
@@ -158,7 +162,8 @@ def _uint(fields: dict[str, bytes], name: str) -> int:
 
 
 def _check_ros1(f: BinaryIO, name: str, bounds: Bounds) -> None:
-    """The chunks the reader opens: those the chunk-info records of the index name."""
+    """The chunks the reader opens: those the chunk-info records of the index name; then what
+    re-reading them costs (`_rereads`)."""
     f.readline()
     bag = _ros1_header(f)
     index_pos, conn_count, chunk_count = _uint(bag, "index_pos"), _uint(bag, "conn_count"), _uint(bag, "chunk_count")
@@ -168,18 +173,70 @@ def _check_ros1(f: BinaryIO, name: str, bounds: Bounds) -> None:
     for _ in range(conn_count):
         _ros1_header(f)
         f.seek(_u32(f), 1)
-    positions = []
+    chunks = []
     for _ in range(chunk_count):
         info = _ros1_header(f)
-        positions.append(_uint(info, "chunk_pos"))
-        f.seek(4 + 8 * _uint(info, "count"), 1)
-    for k, pos in enumerate(positions):
+        count = _uint(info, "count")
+        chunks.append((_uint(info, "chunk_pos"), count))
+        f.seek(4 + 8 * count, 1)
+    sizes, ends = [], []
+    for k, (pos, _) in enumerate(chunks):
         f.seek(pos)
         chunk = _ros1_header(f)
         size = _u32(f)
+        data_at = f.tell()
         compression = chunk.get("compression", b"").decode("latin-1")
         declared = _uint(chunk, "size") if "size" in chunk else None
-        _chunk(f, compression, ROS1_CODECS, size, declared, f"{name}: chunk {k} ({compression})", bounds)
+        sizes.append(_chunk(f, compression, ROS1_CODECS, size, declared, f"{name}: chunk {k} ({compression})", bounds))
+        ends.append(data_at + size)
+    _rereads(f, name, chunks, ends, sizes, bounds)
+
+
+#: one index entry of a ROS 1 chunk: time (sec, nsec) and the message's offset in the chunk
+INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
+
+
+def _index_times(f: BinaryIO, end: int, connections: int) -> Iterator[np.ndarray]:
+    """The message times (ns) of each index-data record after a chunk's data (one per connection)."""
+    f.seek(end)
+    for _ in range(connections):
+        _ros1_header(f)
+        size = _u32(f)
+        data = f.read(size - size % INDEX_ENTRY.itemsize)
+        f.seek(size % INDEX_ENTRY.itemsize, 1)
+        entries = np.frombuffer(data, dtype=INDEX_ENTRY)
+        yield entries["sec"].astype(np.int64) * 1_000_000_000 + entries["nsec"]
+
+
+def _rereads(f: BinaryIO, name: str, chunks: list, ends: list[int], sizes: list[int], bounds: Bounds) -> None:
+    """The reader visits messages in time order and decompresses a chunk again each time the
+    next message lies in another one: chunks whose message times interleave are decompressed over
+    and over (a CPU bomb of a few chunks). Their times (the index after each chunk) give that
+    order; each re-read is charged to the budget. Chunks in time order cost nothing more (the
+    usual case: checked from each chunk's first and last time, no list of messages kept)."""
+    spans = []
+    for (_, connections), end in zip(chunks, ends, strict=True):
+        times = [t for t in _index_times(f, end, connections) if len(t)]
+        if times:
+            spans.append((min(int(t.min()) for t in times), max(int(t.max()) for t in times)))
+        else:
+            spans.append(None)
+    ordered = sorted((s, k) for k, s in enumerate(spans) if s is not None)
+    if all(a[0][1] < b[0][0] for a, b in zip(ordered, ordered[1:], strict=False)):
+        return
+    at, chunk_of = [], []
+    for k, ((_, connections), end) in enumerate(zip(chunks, ends, strict=True)):
+        for times in _index_times(f, end, connections):
+            at.append(times)
+            chunk_of.append(np.full(len(times), k, dtype=np.int32))
+    times, owner = np.concatenate(at), np.concatenate(chunk_of)
+    position = np.asarray([pos for pos, _ in chunks], dtype=np.int64)[owner]
+    order = np.lexsort((position, times))  # the reader's merge: by time, then chunk position
+    visited = owner[order]
+    starts = visited[np.r_[True, visited[1:] != visited[:-1]]]
+    extra = int(np.asarray(sizes, dtype=np.int64)[starts].sum()) - sum(sizes[k] for k in set(starts.tolist()))
+    if extra > 0:
+        bounds.budget.take(extra, f"{name}: chunks read {len(starts)} times over (their message times interleave)")
 
 
 # --------------------------------------------------------------------------- MCAP
