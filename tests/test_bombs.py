@@ -526,3 +526,32 @@ def test_chunks_the_reader_would_decompress_over_and_over_are_charged(store: SQL
         assert "times over" in body["detail"] and c.get("/memories").json()["total"] == 0
     ordered = bags.compressed_ros1_bag(tmp_path / "ordered", "bz2", tf_messages(True, 300), chunk_bytes=2000)
     assert rosbag.read_bag(ordered, limits=Limits(max_decompressed_bytes=MiB))[0]["poses"]  # in order: charged once
+
+
+@pytest.mark.parametrize("flavour", [*bags.FLAVOURS, "ros1-bz2", "ros1-lz4", "mcap-lz4", "ros2-file"])
+def test_the_checks_change_nothing_a_bag_within_bounds_holds(tmp_path: Path, flavour: str) -> None:
+    """Every flavour, with static and dynamic transforms over several chunks: read with the
+    bounds exactly as without them."""
+    m = bags.Messages(flavour.startswith("ros1"))
+    msgs = [("/tf_static", int(1e9), m.tf_message([bags.Tf(0.0, "base", "camera", (0, 0, 1), (0, 0, 0, 1))]))]
+    for k in range(400):
+        t = 1.0 + 0.01 * k
+        tfs = [bags.Tf(t, "map", "base", (k, 0, 0), (0, 0, 0, 1)), bags.Tf(t, "base", "arm", (0, k, 0), (0, 0, 1, 0))]
+        msgs.append(("/tf", round(t * 1e9), m.tf_message(tfs)))
+    if flavour in bags.FLAVOURS:
+        bag = bags.write_bag(tmp_path / "b", flavour, msgs)
+    elif flavour.startswith("ros1-"):
+        bag = bags.compressed_ros1_bag(tmp_path / "b", flavour[5:], msgs, chunk_bytes=3000)
+    elif flavour == "mcap-lz4":
+        bag = bags.mcap_chunked(bags.write_bag(tmp_path / "p", "mcap", msgs), tmp_path / "b.mcap", "lz4")
+    else:
+        archive = zipped_ros2(tmp_path, "FILE", msgs)
+        with zipfile.ZipFile(archive) as z:
+            z.extractall(tmp_path / "x")
+        bag = next((tmp_path / "x").iterdir())
+    bounded = Limits(max_decompressed_bytes=64 * MiB, max_decompression_ratio=32, max_chunk_bytes=8 * MiB)
+    doc, arrays = rosbag.read_bag(bag)
+    doc_b, arrays_b = rosbag.read_bag(bag, limits=bounded)
+    assert doc_b == doc and arrays_b.keys() == arrays.keys()
+    assert all(np.array_equal(arrays[k], arrays_b[k]) for k in arrays)
+    assert len(doc["poses"]) == 3
