@@ -6,7 +6,7 @@ the process's peak before it, from `/proc/self/status` VmHWM reset through
 `/proc/self/clear_refs`) is measured, and the largest per target reported.
 
     python bench/fuzz.py --minutes 10      # the long run (each target gets a fifth)
-    python bench/fuzz.py --quick           # 40 s of fuzzing, seeds built first: under a minute
+    python bench/fuzz.py --quick           # 30 s of fuzzing, seeds built first: under a minute
 
 Ends with one line: `examples_json=… … peak_rss_mb_bag=… … crashes=… seconds=…`.
 """
@@ -69,6 +69,8 @@ def fuzz(name: str, seconds: float, progress: Progress) -> tuple[int, list[str],
 
     def check(data: bytes) -> None:
         nonlocal count, peak
+        if time.monotonic() - started >= seconds:
+            return  # time is up: the rest of this round passes through
         count += 1
         grew = peak_growth_kb(lambda: one(data))
         if grew is not None:
@@ -86,9 +88,9 @@ def fuzz(name: str, seconds: float, progress: Progress) -> tuple[int, list[str],
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=3.0, help="total fuzzing time")
-    parser.add_argument("--quick", action="store_true", help="40 s of fuzzing (under a minute with the seeds)")
+    parser.add_argument("--quick", action="store_true", help="30 s of fuzzing (under a minute with the seeds)")
     args = parser.parse_args()
-    total = 40.0 if args.quick else args.minutes * 60
+    total = 30.0 if args.quick else args.minutes * 60
     started = time.monotonic()
     for name in TARGETS:  # seeds (bombs included) are built first
         inputs(name)

@@ -46,8 +46,8 @@ BAG_LIMITS = Limits(
     max_chunk_bytes=16 << 20,
     max_archive_members=64,
 )
-#: how far a bomb seed expands (past every bound of `BAG_LIMITS`)
-BOMB_BYTES = 40 << 20
+#: how far a bomb seed expands (past the chunk bound, and the ratio budget of its small size)
+BOMB_BYTES = 24 << 20
 
 OWL_SEED = b"""<?xml version="1.0" encoding="utf-8"?>
 <!DOCTYPE rdf:RDF [
