@@ -19,6 +19,7 @@ import gzip
 import lzma
 import tarfile
 import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import IO, Any, BinaryIO
@@ -36,7 +37,17 @@ TAR_LAYERS: dict[bytes, Callable[[BinaryIO], IO[bytes]]] = {
     b"BZh": lambda f: bz2.BZ2File(f, "rb"),
     b"\xfd7zXZ\x00": lambda f: lzma.LZMAFile(f, "rb"),
 }
-UNREADABLE = (tarfile.TarError, zipfile.BadZipFile, OSError, EOFError, ValueError, lzma.LZMAError, KeyError)
+UNREADABLE = (
+    tarfile.TarError,
+    zipfile.BadZipFile,
+    zlib.error,
+    OSError,
+    EOFError,
+    ValueError,
+    lzma.LZMAError,
+    LookupError,
+    OverflowError,
+)
 
 
 class _ReadTooLarge(OSError):

@@ -75,7 +75,17 @@ def check_file(path: Path, bounds: Bounds) -> None:
                 _check_ros1(f, path.name, bounds)
             elif head.startswith(MCAP_MAGIC):
                 _check_mcap(f, path.name, bounds)
-        except (Damaged, struct.error, UnknownCodec, OSError, EOFError, ValueError, RuntimeError) as exc:
+        except (
+            Damaged,
+            struct.error,
+            UnknownCodec,
+            OSError,
+            EOFError,
+            ValueError,
+            RuntimeError,
+            LookupError,
+            OverflowError,
+        ) as exc:
             if isinstance(exc, InvalidMemory):
                 raise
             raise InvalidMemory(
