@@ -56,6 +56,14 @@ class UnknownCodec(ValueError):
     pass
 
 
+class Busy(Exception):
+    """The process holds too much for other uploads right now: try again later (a 503 upstream)."""
+
+    def __init__(self, detail: str, retry_after: float = 2.0) -> None:
+        super().__init__(detail)
+        self.retry_after = retry_after
+
+
 def pieces(codec: str, blocks: Iterable[bytes], piece: int = PIECE) -> Iterator[bytes]:
     """The decompressed output of `blocks` (the compressed stream, in any cut), at most `piece`
     bytes at a time; concatenated frames or streams are followed as the one-shot functions do."""

@@ -12,7 +12,7 @@ import json
 import math
 import re
 import uuid
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,6 +72,9 @@ class Limits:
     max_chunk_bytes: int | None = None
     #: members one archive (a zipped or tarred bag folder) may hold
     max_archive_members: int = 10_000
+    #: charged with the bytes an import holds as it reads (the service's process-wide budget);
+    #: raises `memories.inflate.Busy` (or a TooLarge) when they do not fit
+    reserve: Callable[[int], None] | None = None
 
 
 def text_problem(text: str) -> str | None:

@@ -24,6 +24,7 @@ from core.model import Memory
 from memories.export import to_v1
 from memories.importers import Part, Source, as_bytes, content_id, get_importer, parts, source
 from memories.importers.xml_safety import screen_xml
+from memories.inflate import Busy
 from memories.store.base import Access, ConcurrentWrite, MemoryExists, MemoryNotFound, Store
 from memories.validation import InvalidMemory, Limits, Violation, loads, parse_memory
 
@@ -59,7 +60,7 @@ def _read(fmt: str, files: Mapping[str, Part], name: str | None, options: Mappin
         if not importer.reads_paths:  # XML logs and their metadata: no unsafe DTD gets to a parser
             screen_xml({k: as_bytes(v) for k, v in files.items()}, limits.max_xml_entity_bytes)
         return importer.run(files, name, limits=limits, **options)
-    except InvalidMemory:
+    except (InvalidMemory, Busy):
         raise
     except Exception as exc:  # noqa: BLE001 - logged with its traceback, answered as a 422
         log.warning("importer %s failed on %s", fmt, sorted(files), exc_info=True)

@@ -21,11 +21,12 @@ from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 
 from memories import npz
-from memories.inflate import Budget
+from memories.inflate import Budget, Busy
 from memories.scratch import scratch_dir
 from memories.validation import InvalidMemory, Limits, TooLarge, Violation, loads
 from service.config import Settings
 from service.inflight import InFlight
+from service.problems import Problem
 
 
 def read_npz(data: bytes | BinaryIO, name: str, max_bytes: int | None = None) -> dict[str, np.ndarray]:
@@ -116,6 +117,12 @@ def inflight(request: Request) -> InFlight:
     if found is None:
         found = state.inflight = InFlight(settings_of(request).max_inflight_bytes)
     return found
+
+
+def busy(exc: Busy) -> Problem:
+    """503 with `Retry-After` for work the process-wide budget cannot take right now."""
+    retry = str(max(1, round(exc.retry_after)))
+    return Problem.at(503, "Busy", "", str(exc), summary=f"{exc}; retry in {retry} s", headers={"Retry-After": retry})
 
 
 def npz_budget(settings: Settings, compressed: int) -> Budget:

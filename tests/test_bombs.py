@@ -555,3 +555,22 @@ def test_the_checks_change_nothing_a_bag_within_bounds_holds(tmp_path: Path, fla
     assert doc_b == doc and arrays_b.keys() == arrays.keys()
     assert all(np.array_equal(arrays[k], arrays_b[k]) for k in arrays)
     assert len(doc["poses"]) == 3
+
+
+def test_a_bag_import_holds_what_it_reads_in_the_process_wide_budget(store: SQLiteStore, tmp_path: Path) -> None:
+    """40,000 samples are about 8 MB while read: alone past a 4 MiB budget (413); behind other
+    uploads holding most of a 64 MiB one, a 503 with Retry-After; with room, stored, all released."""
+    bag = bags.many_transforms_bag(tmp_path / "many", "lz4", 40_000)
+    with client(store, max_inflight_bytes=4 * MiB) as c:
+        body = problem(post_file(c, bag), 413)
+        assert "ROBOMEMORY_MAX_INFLIGHT_BYTES" in body["detail"]
+    app = create_app(Settings(max_inflight_bytes=64 * MiB), store)
+    app.state.inflight = InFlight(64 * MiB)
+    with TestClient(app) as c:
+        with app.state.inflight.reserve(62 * MiB, "other uploads"):
+            r = post_file(c, bag)
+            body = problem(r, 503)
+            assert r.headers["Retry-After"] == "2" and c.get("/memories").json()["total"] == 0
+        assert app.state.inflight.used == 0
+        assert post_file(c, bag).status_code == 201
+        assert app.state.inflight.used == 0

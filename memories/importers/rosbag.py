@@ -45,7 +45,7 @@ import numpy as np
 
 from memories.importers import Imported, Importer, Part, archives, bag_chunks, content_id
 from memories.importers.knowrob_mongodump import QUATERNION_REPAIR_TOLERANCE, frame_name
-from memories.inflate import Budget
+from memories.inflate import Budget, Busy
 from memories.scratch import scratch_dir
 from memories.validation import InvalidMemory, Limits, TooLarge, Violation, pointer
 
@@ -184,16 +184,23 @@ class TfStats:
     extra: dict[str, int] = field(default_factory=dict)
 
 
+#: bytes one sample costs while a bag is read and its series built (8 float64, its parent and
+#: source, the sorted copies `series` makes): what the process-wide budget is charged, in steps
+HELD_PER_SAMPLE = 208
+RESERVE_EVERY = 16_384
+
+
 class Accumulator:
     """Samples per frame as they stream in; `series()` sorts and splits them once at the end.
 
     At most `max_samples` are taken (ROBOMEMORY_MAX_SAMPLES): the bound is checked as each
     sample arrives, so a bag of millions of transforms is refused after the first one too many,
     not after all of them are held (repeated stamps count: they are read before tf2's rule
-    drops them)."""
+    drops them). `reserve` is charged `HELD_PER_SAMPLE` bytes a sample, ahead, in steps."""
 
-    def __init__(self, max_samples: int | None = None) -> None:
+    def __init__(self, max_samples: int | None = None, reserve: Callable[[int], None] | None = None) -> None:
         self.frames: dict[str, FrameSamples] = {}
+        self.reserve = reserve
         self.parent_names: list[str] = []
         self._parent_ids: dict[str, int] = {}
         self.stats = TfStats()
@@ -208,6 +215,8 @@ class Accumulator:
         self.count += 1
         if self.count > self.max_samples:
             raise self._too_many(where)
+        if self.reserve is not None and self.count % RESERVE_EVERY == 1:
+            self.reserve(RESERVE_EVERY * HELD_PER_SAMPLE)
         pid = self._parent_ids.get(parent)
         if pid is None:
             pid = self._parent_ids[parent] = len(self.parent_names)
@@ -444,7 +453,7 @@ def read_bag(
         except Exception as exc:  # noqa: BLE001 - every reader failure is a bad bag
             raise _unreadable(label, exc) from exc
         try:
-            return _read_open(reader, paths, label, choices, progress, limits.max_samples)
+            return _read_open(reader, paths, label, choices, progress, limits)
         finally:
             try:
                 reader.close()
@@ -453,7 +462,7 @@ def read_bag(
 
 
 def _read_open(
-    reader, paths, label: str, choices: Sequence[TopicChoice], progress: Progress | None, max_samples: int | None
+    reader, paths, label: str, choices: Sequence[TopicChoice], progress: Progress | None, limits: Limits
 ) -> Imported:
     topic_infos = reader.topics
     problems = _choose_topics(topic_infos, choices)
@@ -479,7 +488,7 @@ def _read_open(
     total = sum(c.msgcount for c in wanted)
     if progress is not None:
         progress(0, total)
-    acc = Accumulator(max_samples)
+    acc = Accumulator(limits.max_samples, limits.reserve)
     tf_children: set[str] = set()
     topic_frames: dict[str, set[str]] = {}
     count = 0
@@ -505,7 +514,7 @@ def _read_open(
                 acc.stats.extra[conn.topic] = acc.stats.extra.get(conn.topic, 0) + 1
             if progress is not None and count % 1000 == 0:
                 progress(1000, total)
-    except InvalidMemory:
+    except (InvalidMemory, Busy):
         raise
     except Exception as exc:  # noqa: BLE001 - corrupt chunks surface as many exception types
         raise _unreadable(label, exc, pointer(*where)) from exc

@@ -7,6 +7,7 @@ visibility unless the upload names one. `PATCH /memories/{id}` changes it afterw
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from functools import partial
 from typing import Annotated, Any, Literal
@@ -19,6 +20,7 @@ from starlette.concurrency import run_in_threadpool
 
 from memories.export import to_v1
 from memories.importers import IMPORTERS, UnknownFormat
+from memories.inflate import Busy
 from memories.schema import MemoryDocument
 from memories.store.base import Access, MemoryFilter
 from service import pipeline
@@ -27,7 +29,7 @@ from service.openapi import documented
 from service.params import Offset, Time, comma_list
 from service.problems import Problem
 from service.state import with_poses
-from service.uploads import limits, read_memory_upload, spooled_parts
+from service.uploads import busy, inflight, limits, read_memory_upload, spooled_parts
 
 router = APIRouter(tags=["memories"])
 
@@ -145,21 +147,24 @@ async def import_memory(
         if not files:
             nothing = "nothing to import: send the file as the body or as multipart parts"
             raise Problem.at(400, "Empty body", "", "empty body", summary=nothing)
-        try:
-            memory_id = await run_in_threadpool(
-                partial(
-                    pipeline.ingest_import,
-                    store,
-                    format,
-                    files,
-                    replace=replace,
-                    access=caller.access(visibility),
-                    limits=limits(request),
-                    **options,
+        with inflight(request).hold("the import") as take:  # what the bag reader holds, as it reads
+            try:
+                memory_id = await run_in_threadpool(
+                    partial(
+                        pipeline.ingest_import,
+                        store,
+                        format,
+                        files,
+                        replace=replace,
+                        access=caller.access(visibility),
+                        limits=dataclasses.replace(limits(request), reserve=take),
+                        **options,
+                    )
                 )
-            )
-        except UnknownFormat:
-            raise _unknown_format(format) from None
+            except UnknownFormat:
+                raise _unknown_format(format) from None
+            except Busy as exc:
+                raise busy(exc) from None
     return created(memory_id)
 
 
