@@ -72,8 +72,9 @@ class Settings(BaseSettings):
     max_chunk_bytes: int = Field(256 * MiB, gt=0)
     #: members one zipped or tarred bag folder may hold
     max_archive_members: int = Field(10_000, gt=0)
-    #: decoded `.npz` array bytes all uploads in this process may hold at once; an upload that
-    #: would pass it waits for others: 503 with Retry-After (413 when it alone is larger)
+    #: bytes all uploads in this process may hold at once (decoded `.npz` arrays, the samples a
+    #: bag import holds while reading); an upload that would pass it waits for others: 503 with
+    #: Retry-After (413 when it alone is larger)
     max_inflight_bytes: int = Field(4 * GiB, gt=0)
     #: bytes the DTD entities of one XML file may expand to (nested and external ones are refused)
     max_xml_entity_bytes: int = Field(16 * MiB, gt=0)
