@@ -257,7 +257,11 @@ def client(tmp_path_factory) -> Iterator[TestClient]:
 
 def maniac_upload(client: TestClient, path: Path) -> str:
     name = str(path.relative_to(ROOT))
-    r = client.post(f"/memories/import?format=maniac-graphml&filename={name}", content=path.read_bytes())
+    r = client.post(
+        f"/memories/import?format=maniac-graphml&filename={name}",
+        content=path.read_bytes(),
+        headers={"Content-Type": "application/octet-stream"},
+    )
     assert r.status_code == 201, r.text
     return str(r.json()["id"])
 

@@ -54,7 +54,11 @@ def problem(r, status: int) -> dict:  # noqa: ANN001
 
 
 def post_file(c: TestClient, path: Path):  # noqa: ANN201
-    return c.post(f"/memories/import?filename={path.name}", content=path.read_bytes())
+    return c.post(
+        f"/memories/import?filename={path.name}",
+        content=path.read_bytes(),
+        headers={"Content-Type": "application/octet-stream"},
+    )
 
 
 def tf_messages(ros1: bool, n: int = 5) -> list:
@@ -267,7 +271,12 @@ def test_zip_of_big_zero_files_writes_nothing_past_the_budget(store: SQLiteStore
         unpack(tmp_path / "a", data)
     assert written(tmp_path / "a" / "into") == 0
     with client(store, max_decompressed_bytes=16 * MiB) as c:
-        body = problem(c.post("/memories/import?filename=bag.zip", content=data), 413)
+        body = problem(
+            c.post(
+                "/memories/import?filename=bag.zip", content=data, headers={"Content-Type": "application/octet-stream"}
+            ),
+            413,
+        )
         assert "ROBOMEMORY_MAX_DECOMPRESSED_BYTES" in body["detail"]
     assert leftovers() == []
 

@@ -192,14 +192,23 @@ def test_a_raw_log_whose_events_miss_its_declared_times_on_the_same_clock(client
     """Events in 2014, `timeStart`/`timeEnd` a year later: one of the two is wrong."""
     declared = (LOG_START + 365 * 86400, LOG_END + 365 * 86400)
     owl = log_2014(declared=declared)
-    body = problem(client.post(IMPORT, params={"filename": "log.owl"}, content=owl))
+    body = problem(
+        client.post(
+            IMPORT, params={"filename": "log.owl"}, content=owl, headers={"Content-Type": "application/octet-stream"}
+        )
+    )
     (error,) = body["errors"]
     assert error["pointer"] == "/memory/start"
     assert error["detail"].startswith(
         "events 2014-04-03 08:07–08:08 UTC, declared start/end 2015-04-03 08:06–08:21 UTC"
     )
     assert client.get("/memories").json()["total"] == 0
-    r = client.post(IMPORT, params={"filename": "log.owl", "allow_disjoint": True}, content=owl)
+    r = client.post(
+        IMPORT,
+        params={"filename": "log.owl", "allow_disjoint": True},
+        content=owl,
+        headers={"Content-Type": "application/octet-stream"},
+    )
     assert r.status_code == 201, r.text
     assert client.get(f"/memories/{r.json()['id']}").json()["meta"]["clock_warnings"]
 
@@ -232,7 +241,9 @@ def test_episode_seconds_under_a_unix_time_start_keep_their_own_clock(client):
     """The documented rule: the events' clock wins, the declared span stays in the meta with a
     warning; nothing is shifted (which unix instant episode second 0 was is not in the log)."""
     owl = episode_log(1421856241.0, 1421856263.0)  # 2015-01-21 16:04:01 UTC
-    r = client.post(IMPORT, params={"filename": "pf.owl"}, content=owl)
+    r = client.post(
+        IMPORT, params={"filename": "pf.owl"}, content=owl, headers={"Content-Type": "application/octet-stream"}
+    )
     assert r.status_code == 201, r.text
     head = client.get(f"/memories/{r.json()['id']}").json()
     assert (head["start"], head["end"], head["time_origin"]) == (11.6, 33.5, "episode")  # not 392,579 hours
@@ -318,7 +329,9 @@ def test_a_shared_pancake_log_under_a_unix_time_start(client):
     assert variant != original
     ids = []
     for name, data in (("pf_1.owl", original), ("pf_1_unix.owl", variant)):
-        r = client.post(IMPORT, params={"filename": name}, content=data)
+        r = client.post(
+            IMPORT, params={"filename": name}, content=data, headers={"Content-Type": "application/octet-stream"}
+        )
         assert r.status_code == 201, r.text
         ids.append(r.json()["id"])
     heads = [client.get(f"/memories/{i}").json() for i in ids]

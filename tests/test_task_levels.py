@@ -184,7 +184,11 @@ def client(tmp_path) -> Any:
 
 
 def imported(client: TestClient, log: bytes, name: str = "log.owl") -> str:
-    r = client.post(f"/memories/import?format=knowrob-owl&filename={name}", content=log)
+    r = client.post(
+        f"/memories/import?format=knowrob-owl&filename={name}",
+        content=log,
+        headers={"Content-Type": "application/octet-stream"},
+    )
     assert r.status_code == 201, r.text
     return r.json()["id"]
 
