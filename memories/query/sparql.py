@@ -12,13 +12,14 @@ a few workers lets queries run side by side. Children are fresh interpreters sta
 `subprocess` (never `fork`: the service is multi-threaded; not `multiprocessing`'s spawn either,
 which re-imports the caller's `__main__`).
 
-Queries are screened here before they reach a worker, on the query's tokens (strings, IRIs
-and comments are single tokens, so a keyword inside a literal does not count): only SELECT and
-ASK are accepted (an UPDATE, CONSTRUCT or DESCRIBE is a `SparqlRefused`), and so that a query
-stays inside its memory's graph, `SERVICE` (oxigraph would send HTTP requests to any address
-for it) and `LOAD` are refused anywhere in the query, as is any IRI outside the `http`,
-`https`, `urn`, `tag` and `mailto` schemes (`file:` above all; escapes are decoded first).
-Syntax errors come back from oxigraph's parser as `SparqlSyntaxError`.
+Queries are screened in the worker, before oxigraph sees them, on rdflib's parse of the query
+and its algebra (`memories.query.sparql_screen`, never on the text): only SELECT and ASK are
+accepted (an UPDATE, CONSTRUCT or DESCRIBE is a `SparqlRefused`), and so that a query stays
+inside its memory's graph, `SERVICE` is refused anywhere in the query, as is any IRI outside the
+`http`, `https`, `urn`, `tag` and `mailto` schemes (`file:` above all); a query nested too
+deeply is refused before it is parsed. Whatever slips past the screen still cannot reach the
+network: each worker shuts itself off it at start (`memories.query.sandbox`). Syntax errors come
+back from the parsers as `SparqlSyntaxError`.
 
 A worker never dies on a query: whatever evaluating or serialising one raises (a panic in the
 native code included) is sent back as an error, and the worker serves the next. Results are in
@@ -28,7 +29,6 @@ the SPARQL 1.1 JSON results format, at most `max_rows` solutions (more is a `Spa
 from __future__ import annotations
 
 import queue
-import re
 import socket
 import subprocess
 import sys
@@ -54,13 +54,6 @@ PREFIXES = {
     "knowrob": "http://knowrob.org/kb/knowrob.owl#",
     "rel": "https://robomemory.org/relations#",
 }
-READ_FORMS = ("SELECT", "ASK")
-OTHER_QUERY_FORMS = ("CONSTRUCT", "DESCRIBE")
-UPDATE_FORMS = ("INSERT", "DELETE", "LOAD", "CLEAR", "CREATE", "DROP", "COPY", "MOVE", "ADD", "WITH")
-#: IRI schemes a query may name; anything else (file:, ftp:, data:, ...) is refused
-IRI_SCHEMES = ("http", "https", "urn", "tag", "mailto")
-#: keywords that reach outside the memory's graph, refused anywhere in a query
-OUTSIDE = ("SERVICE", "LOAD")
 #: solutions an answer holds unless the caller says otherwise
 MAX_ROWS = 100_000
 #: loaded stores one worker keeps
@@ -69,6 +62,8 @@ STORES_PER_WORKER = 8
 LOAD_TIMEOUT = 120.0
 #: seconds a new child may take to start (interpreter + pyoxigraph import)
 START_TIMEOUT = 60.0
+#: stack of the thread that parses and evaluates queries in a worker, bytes
+WORKER_STACK = 256 * 1024 * 1024
 
 
 class SparqlError(Exception):
@@ -98,71 +93,15 @@ class SparqlTimeout(SparqlError):
 
 
 # ------------------------------------------------------------------------------ screening
-_TOKEN = re.compile(
-    r'"""(?:[^"\\]|\\.|"(?!""))*"""'  # long strings first, so their inner quotes do not end them
-    r"|'''(?:[^'\\]|\\.|'(?!''))*'''"
-    r"""|<(?:[^<>"{}|^`\\\s]|\\u[0-9A-Fa-f]{4}|\\U[0-9A-Fa-f]{8})*>"""  # IRIs, escapes included
-    r"""|"(?:[^"\\\n]|\\.)*"|'(?:[^'\\\n]|\\.)*'|\#[^\n]*"""
-    r"|[?$]\w+"  # variables: `?service` is not the keyword
-    r"|(?:[A-Za-z_][\w.-]*)?:[\w.:%-]*"  # prefixed names (`ex:service`), `PREFIX ex:` names
-    r"|[A-Za-z_][\w-]*|\S"
-)
-_UCHAR = re.compile(r"\\u([0-9A-Fa-f]{4})|\\U([0-9A-Fa-f]{8})")
-_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*):")
+def screen(text: str, prefixes: dict[str, str] | None = None) -> str:
+    """The form (SELECT or ASK) of an acceptable query, else `SparqlRefused` (or
+    `SparqlSyntaxError`): `memories.query.sparql_screen` on rdflib's parse and algebra."""
+    from memories.query import sparql_screen
 
-
-def query_form(text: str) -> str:
-    """The query's first keyword after its prologue (BASE/PREFIX) and comments, upper-cased."""
-    tokens = (t for t in _TOKEN.findall(text) if not t.startswith("#"))
-    for tok in tokens:
-        word = tok.upper()
-        if word == "BASE":
-            next(tokens, None)
-        elif word == "PREFIX":
-            next(tokens, None)
-            next(tokens, None)
-        else:
-            return word
-    return ""
-
-
-def _unescape(match: re.Match[str]) -> str:
-    code = int(match.group(1) or match.group(2), 16)
-    return chr(code) if code < 0x110000 else "\ufffd"
-
-
-def iri_text(token: str) -> str:
-    """The IRI a `<...>` token denotes, with SPARQL's \\u / \\U escapes decoded."""
-    return _UCHAR.sub(_unescape, token[1:-1])
-
-
-def outside_reason(text: str) -> str | None:
-    """Why the query would reach outside its memory's graph (None: it stays inside)."""
-    for tok in _TOKEN.findall(text):
-        word = tok.upper()
-        if word in OUTSIDE:
-            return f"{word} is not allowed: a query may only read its memory's graph"
-        if tok.startswith("<") and tok.endswith(">") and len(tok) > 2:
-            iri = iri_text(tok)
-            scheme = _SCHEME.match(iri.strip())
-            if scheme and scheme.group(1).lower() not in IRI_SCHEMES:
-                return f"IRI <{iri}> is not allowed: only {', '.join(IRI_SCHEMES)} IRIs name things here"
-    return None
-
-
-def screen(text: str) -> str:
-    """The form (SELECT or ASK) of an acceptable query, else `SparqlRefused`."""
-    form = query_form(text)
-    if form in UPDATE_FORMS:
-        raise SparqlRefused(f"SPARQL {form} is an update; this endpoint is read-only (SELECT or ASK)")
-    if form in OTHER_QUERY_FORMS:
-        raise SparqlRefused(f"{form} queries are not supported; use SELECT or ASK")
-    if form not in READ_FORMS:
-        raise SparqlRefused("expected a SPARQL SELECT or ASK query")
-    reason = outside_reason(text)
-    if reason:
-        raise SparqlRefused(reason)
-    return form
+    try:
+        return sparql_screen.screen(text, PREFIXES if prefixes is None else prefixes)
+    except sparql_screen.ScreenError as exc:
+        raise ERRORS[exc.kind](exc.detail) from None
 
 
 # ------------------------------------------------------------------------------ the graph
@@ -255,6 +194,7 @@ def answer(stores: OrderedDict[Hashable, Any], msg: tuple) -> tuple:
             stores[key] = st
             return ("ok", len(st))
         _, key, text, prefixes, max_rows = msg
+        screen(text, prefixes)
         if key not in stores:
             return ("need",)
         stores.move_to_end(key)
@@ -286,8 +226,25 @@ def serve(conn: Connection, capacity: int = STORES_PER_WORKER) -> None:
 
 
 def child_main(fd: int) -> None:
-    """Entry point of a worker interpreter: serve on the inherited socket `fd`."""
-    serve(Connection(fd))
+    """Entry point of a worker interpreter: import what queries need, shut the process off the
+    network (`memories.query.sandbox`; a worker that cannot does not serve), then serve on the
+    inherited socket `fd` in a thread with room for the parsers' recursion."""
+    import pyoxigraph  # noqa: F401 - imported before the sandbox closes
+    from rdflib.plugins.sparql import algebra, parser  # noqa: F401
+
+    from memories.query import sandbox, sparql_screen
+
+    conn = Connection(fd)
+    try:
+        sandbox.confine()
+    except sandbox.SandboxUnavailable as exc:
+        conn.send(("unconfined", str(exc)))
+        return
+    sys.setrecursionlimit(sparql_screen.RECURSION_LIMIT)
+    threading.stack_size(WORKER_STACK)
+    worker = threading.Thread(target=serve, args=(conn,), name="sparql-worker")
+    worker.start()
+    worker.join()
 
 
 ERRORS: dict[str, type[SparqlError]] = {
@@ -316,10 +273,15 @@ class SparqlWorker:
         self._proc = subprocess.Popen([sys.executable, "-c", code], pass_fds=[theirs.fileno()])
         theirs.close()
         conn = Connection(ours.detach())
-        if not conn.poll(START_TIMEOUT) or conn.recv() != ("ready",):
+        try:
+            hello = conn.recv() if conn.poll(START_TIMEOUT) else ("silent",)
+        except (EOFError, OSError):
+            hello = ("died",)
+        if hello != ("ready",):
             self._conn = conn
             self.stop()
-            raise SparqlError("the SPARQL worker did not start")
+            why = f": it cannot shut itself off the network ({hello[1]})" if hello[0] == "unconfined" else ""
+            raise SparqlError(f"the SPARQL worker did not start{why}")
         return conn
 
     def _ensure(self) -> Connection:
@@ -419,7 +381,7 @@ class SparqlPool:
 def run(
     pool: SparqlPool, store: Any, memory_id: str, key: Hashable, text: str, timeout: float, max_rows: int = MAX_ROWS
 ) -> dict[str, Any]:
-    """Screen and answer one query over a stored memory's graph (`key`: its stored version)."""
-    screen(text)
+    """Answer one query over a stored memory's graph (`key`: its stored version); the worker
+    screens it first."""
     load = partial(graph_ntriples, store, memory_id)
     return pool.query(Ask(key, load, text, memory_prefixes(memory_id), timeout, max_rows))
