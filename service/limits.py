@@ -2,6 +2,13 @@
 
 A JSON body has its own, smaller bound (`max_json`: decoded JSON costs many times its size in
 memory); every other body, multipart uploads of `.npz` parts included, may be `max_body`.
+
+Which bound holds is decided on the body's one `Content-Type` header, never trusting it to be
+absent or repeated: a body must have exactly one (`content_type`; none is a 415, two a 400, both
+before a byte is read), and only the upload types in `UPLOAD_MEDIA` get `max_body`. JSON, an
+`application/sparql-query` text and any other type are held to `max_json`, so no header makes a
+route read a bigger document than `max_json` (the routes' own type check refuses what they do
+not declare).
 """
 
 from __future__ import annotations
@@ -42,9 +49,54 @@ def bodyless(headers: Iterable[tuple[bytes, bytes]]) -> bool:
     return True
 
 
+#: body types that may be as large as `max_body` (uploads: files and archives, multipart with
+#: `.npz` parts); every other body is held to `max_json`
+UPLOAD_MEDIA = frozenset(
+    {
+        b"multipart/form-data",
+        b"application/octet-stream",
+        b"application/rdf+xml",
+        b"application/xml",
+        b"text/xml",
+        b"text/turtle",
+        b"application/bson",
+        b"application/zip",
+        b"application/x-tar",
+        b"application/gzip",
+    }
+)
+
+
+class HeaderProblem(Exception):
+    """A body's headers that no bound can be chosen on: the problem to answer."""
+
+    def __init__(self, problem: Problem):
+        super().__init__("a body without one content type")
+        self.problem = problem
+
+
+def media_of(content_type: bytes | None) -> bytes:
+    """The media type of a `Content-Type` value (parameters dropped, lower case)."""
+    return (content_type or b"").split(b";")[0].strip().lower()
+
+
 def is_json(content_type: bytes | None) -> bool:
-    media = (content_type or b"").split(b";")[0].strip().lower()
+    media = media_of(content_type)
     return media == b"application/json" or media.endswith(b"+json")
+
+
+def content_type(headers: Iterable[tuple[bytes, bytes]]) -> bytes:
+    """The one `Content-Type` of a request with a body; a `HeaderProblem` for none or several
+    (a reader taking the first and a guard taking the last must never see two types)."""
+    found = [value for key, value in headers if key == b"content-type"]
+    if len(found) == 1:
+        return found[0]
+    pointer = "/header/content-type"
+    if not found:
+        detail = "a request body needs a Content-Type header"
+        raise HeaderProblem(Problem.at(415, "Unsupported media type", pointer, detail, summary=detail))
+    detail = f"{len(found)} Content-Type headers; send exactly one"
+    raise HeaderProblem(Problem.at(400, "Ambiguous content type", pointer, detail, summary=detail))
 
 
 def counting(receive: Receive, limit: int) -> Receive:
@@ -63,12 +115,12 @@ def counting(receive: Receive, limit: int) -> Receive:
     return counting_receive
 
 
-def body_limit(headers: Mapping[bytes, bytes], limit: int, json_limit: int) -> tuple[int, str]:
-    """(the byte limit of a request's body, the setting that sets it): JSON has its own
-    (`json_limit`, at most `limit`)."""
-    if is_json(headers.get(b"content-type")):
-        return json_limit, "ROBOMEMORY_MAX_JSON"
-    return limit, "ROBOMEMORY_MAX_BODY"
+def body_limit(content_type: bytes, limit: int, json_limit: int) -> tuple[int, str]:
+    """(the byte limit of a request's body, the setting that sets it): uploads (`UPLOAD_MEDIA`)
+    may be `limit`; every other body, JSON above all, `json_limit` (at most `limit`)."""
+    if media_of(content_type) in UPLOAD_MEDIA:
+        return limit, "ROBOMEMORY_MAX_BODY"
+    return json_limit, "ROBOMEMORY_MAX_JSON"
 
 
 async def guarded(

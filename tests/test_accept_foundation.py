@@ -467,7 +467,11 @@ def test_knowrob_imports_round_trip(live: Live, shared_data: Path, schema_valida
                 files = {p.name: (p.name, p.read_bytes()) for p in sorted(path.iterdir()) if p.is_file()}
                 r = client.post(f"/memories/import?format={fmt}&replace=true", files=files)
             else:
-                r = client.post(f"/memories/import?format={fmt}&replace=true", content=path.read_bytes())
+                r = client.post(
+                    f"/memories/import?format={fmt}&replace=true",
+                    headers={"Content-Type": "application/octet-stream"},
+                    content=path.read_bytes(),
+                )
             assert r.status_code == 201, (path, r.text[:300])
             schema_validator.validate(round_trip(client, r.json()["id"]))
 

@@ -109,7 +109,9 @@ def test_real_tf_bag_poses_equal_scipy_and_twice_is_409(client, store_dir, raw, 
     flavour, record, group, legacy = CONVERSIONS[conversion]
     bag = tf_dump_bag(docs, tmp_path / "neem", flavour, record=record, group=group, legacy_tf=legacy)
     if bag.is_file():
-        r = client.post("/memories/import", content=bag.read_bytes())
+        r = client.post(
+            "/memories/import", headers={"Content-Type": "application/octet-stream"}, content=bag.read_bytes()
+        )
     else:
         parts = [("parts", (p.name, p.read_bytes())) for p in sorted(bag.iterdir())]
         r = client.post("/memories/import?format=rosbag", files=parts)
@@ -134,7 +136,7 @@ def test_real_tf_bag_poses_equal_scipy_and_twice_is_409(client, store_dir, raw, 
                 check(client, mid, raw, frame, "map", float(t), mode)
             check(client, mid, raw, "SK_GenesisRightHand", "Head", float(t), mode)
     # twice: the raw body (a folder zipped) and the CLI both answer "already stored"
-    again = client.post("/memories/import", content=raw_body(bag))
+    again = client.post("/memories/import", headers={"Content-Type": "application/octet-stream"}, content=raw_body(bag))
     assert again.status_code == 409, again.text
     assert mid in again.json()["detail"]
     out = CliRunner().invoke(cli, ["load", str(bag), "--store", str(store_dir), "--json"])
@@ -162,7 +164,7 @@ def check_recording(client, store_dir, tmp_path, recording, conversion):
     docs = bson.decode_all(recording.read_bytes())
     raw, start, end = expected_samples(docs, record)
     bag = tf_dump_bag(docs, tmp_path / "recording", flavour, record=record, group=group, legacy_tf=legacy)
-    r = client.post("/memories/import", content=raw_body(bag))
+    r = client.post("/memories/import", headers={"Content-Type": "application/octet-stream"}, content=raw_body(bag))
     assert r.status_code == 201, r.text
     mid = r.json()["id"]
     head = client.get(f"/memories/{mid}").json()
@@ -186,7 +188,12 @@ def check_recording(client, store_dir, tmp_path, recording, conversion):
                     check(client, mid, raw, str(frame), target, float(t), mode)
                     checked += 1
     assert checked >= 12, "too few poses checked: the recording's frames are unknown at most times"
-    assert client.post("/memories/import", content=raw_body(bag)).status_code == 409
+    assert (
+        client.post(
+            "/memories/import", headers={"Content-Type": "application/octet-stream"}, content=raw_body(bag)
+        ).status_code
+        == 409
+    )
     out = CliRunner().invoke(cli, ["load", str(bag), "--store", str(store_dir), "--json"])
     assert out.exit_code == 1, out.output
     (result,) = json.loads(out.stdout)

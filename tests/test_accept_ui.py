@@ -151,7 +151,12 @@ class Live(LiveApp):
 
 
 def import_owl(live: Live, name: str, data: bytes) -> None:
-    r = live.http.post("/memories/import?format=knowrob-owl", content=data, timeout=300)
+    r = live.http.post(
+        "/memories/import?format=knowrob-owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=data,
+        timeout=300,
+    )
     assert r.status_code == 201, r.text
     live.ids[name] = r.json()["id"]
 

@@ -40,22 +40,39 @@ def client(tmp_path):
 
 def test_cram_log_import_over_rest(client):
     body = need(CRAM).read_bytes()
-    r = client.post("/memories/import?format=knowrob-owl", content=body)
+    r = client.post(
+        "/memories/import?format=knowrob-owl", headers={"Content-Type": "application/octet-stream"}, content=body
+    )
     assert r.status_code == 201, r.text
     mid = r.json()["id"]
     failures = client.get(f"/memories/{mid}/failures?limit=10000").json()["items"]
     assert Counter(f["type"] for f in failures) == raw_failure_counts(CRAM)
     g = rdflib.Graph().parse(CRAM, format="xml")
     assert client.get(f"/memories/{mid}").json()["counts"]["actions"] == len(set(g.subjects(KR.endTime, None)))
-    again = client.post("/memories/import?format=knowrob-owl", content=body)
+    again = client.post(
+        "/memories/import?format=knowrob-owl", headers={"Content-Type": "application/octet-stream"}, content=body
+    )
     assert again.status_code == 409
-    assert client.post("/memories/import?format=knowrob-owl&replace=true", content=body).status_code == 201
+    assert (
+        client.post(
+            "/memories/import?format=knowrob-owl&replace=true",
+            headers={"Content-Type": "application/octet-stream"},
+            content=body,
+        ).status_code
+        == 201
+    )
 
 
 def test_unknown_format_and_garbage(client):
-    r = client.post("/memories/import?format=prolog", content=b"x")
+    r = client.post(
+        "/memories/import?format=prolog", headers={"Content-Type": "application/octet-stream"}, content=b"x"
+    )
     assert r.status_code == 400 and r.json()["errors"][0]["pointer"] == "/query/format"
-    r = client.post("/memories/import?format=knowrob-owl", content=b"<rdf:RDF this is not xml")
+    r = client.post(
+        "/memories/import?format=knowrob-owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=b"<rdf:RDF this is not xml",
+    )
     assert 400 <= r.status_code < 500, r.text
     assert client.get("/memories").json()["total"] == 0
 
@@ -69,11 +86,17 @@ def test_cli_loads_owl_files(tmp_path):
 
 def test_raw_upload_is_named_by_filename_and_broken_logs_are_422(client):
     body = need(CRAM).read_bytes()
-    r = client.post("/memories/import?format=knowrob-owl&filename=pick_and_place.owl", content=body)
+    r = client.post(
+        "/memories/import?format=knowrob-owl&filename=pick_and_place.owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=body,
+    )
     assert r.status_code == 201, r.text
     assert client.get(f"/memories/{r.json()['id']}").json()["name"] == "pick_and_place"
     broken = body.replace(b"timepoint_1396", b"timepoint_x1396", 1)
-    r = client.post("/memories/import?format=knowrob-owl", content=broken)
+    r = client.post(
+        "/memories/import?format=knowrob-owl", headers={"Content-Type": "application/octet-stream"}, content=broken
+    )
     assert 400 <= r.status_code < 500, r.text
     assert r.headers["content-type"].startswith("application/problem+json")
 
@@ -90,7 +113,11 @@ def _bag_during(tmp_path: Path, start: float) -> Path:
 
 def test_owl_log_with_its_bag_is_one_memory_over_multipart_and_cli(client, tmp_path):
     owl = need(CRAM).read_bytes()
-    r = client.post("/memories/import?format=knowrob-owl&filename=cram.owl", content=owl)
+    r = client.post(
+        "/memories/import?format=knowrob-owl&filename=cram.owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=owl,
+    )
     start = client.get(f"/memories/{r.json()['id']}").json()["start"]
     bag = _bag_during(tmp_path, start)
     r = client.post("/memories/import", files=[("log", ("cram_log.owl", owl)), ("tf", (bag.name, bag.read_bytes()))])
@@ -119,13 +146,22 @@ def test_owl_log_with_a_tf_dump(client, shared_data):
 
 
 def test_html_and_garbage_are_never_stored(client):
-    r = client.post("/memories/import?format=knowrob-owl", content=b"<!DOCTYPE html><html><body>x</body></html>")
+    r = client.post(
+        "/memories/import?format=knowrob-owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=b"<!DOCTYPE html><html><body>x</body></html>",
+    )
     assert r.status_code == 422 and "b'" not in r.json()["detail"]
-    r = client.post("/memories/import?format=knowrob-owl", content=b"\x00\x01\x02 garbage")
+    r = client.post(
+        "/memories/import?format=knowrob-owl",
+        headers={"Content-Type": "application/octet-stream"},
+        content=b"\x00\x01\x02 garbage",
+    )
     assert r.status_code == 422 and "not RDF/XML" in r.json()["detail"] and "b'" not in r.json()["detail"]
     assert client.get("/memories").json()["total"] == 0
 
 
 def test_owl_sent_to_the_upload_route_points_to_import(client):
-    r = client.post("/memories", content=need(CRAM).read_bytes()[:5000])
+    json_type = {"Content-Type": "application/json"}
+    r = client.post("/memories", headers=json_type, content=need(CRAM).read_bytes()[:5000])
     assert r.status_code == 422 and "/memories/import" in r.json()["detail"]

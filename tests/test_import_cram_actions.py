@@ -61,7 +61,11 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Any:
         assert r.status_code == 201, r.text
         cram = r.json()["id"]
         body = need(SHERLOCK).read_bytes()
-        r = client.post("/memories/import?format=knowrob-owl&filename=cram_log.owl", content=body)
+        r = client.post(
+            "/memories/import?format=knowrob-owl&filename=cram_log.owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=body,
+        )
         assert r.status_code == 201, r.text
         client.ids = {"cram": cram, "sherlock": r.json()["id"]}
         yield client
@@ -197,7 +201,14 @@ def test_cli_load_picks_up_the_metadata_beside_the_log(tmp_path):
     assert total == 1 and head["name"] == "RoboHow Review Year 2 Demo Part 1" and head["agent"] == "PR2"
     # the same log is the same memory with or without its metadata: a bare re-import conflicts
     with TestClient(create_app(Settings(), SQLiteStore(Path(store)))) as client:
-        assert client.post("/memories/import?format=knowrob-owl", content=CRAM.read_bytes()).status_code == 409
+        assert (
+            client.post(
+                "/memories/import?format=knowrob-owl",
+                headers={"Content-Type": "application/octet-stream"},
+                content=CRAM.read_bytes(),
+            ).status_code
+            == 409
+        )
     # a directory holding the log and its metadata loads as that one memory
     again = runner.invoke(cli, ["load", str(CRAM_DIR), "--store", store, "--replace"])
     assert again.exit_code == 0, again.output
@@ -382,7 +393,11 @@ def test_unknown_task_names_are_kept_and_filterable(tmp_path):
     (a,) = doc["actions"]
     assert (a["type"], a["task"], a.get("classified_by")) == ("CRAMAction", "FROBNICATE-WIDGET", None)
     with TestClient(create_app(Settings(), SQLiteStore(tmp_path))) as client:
-        mid = client.post("/memories/import?format=knowrob-owl&filename=frob.owl", content=owl).json()["id"]
+        mid = client.post(
+            "/memories/import?format=knowrob-owl&filename=frob.owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=owl,
+        ).json()["id"]
         rows = client.post("/query", json={"memory": mid, "find": {"actions": {"task": "frob*"}}}).json()["rows"]
         assert [r["entity"] for r in rows] == ["A"]
         assert client.get(f"/memories/{mid}/actions?type=CRAMAction").json()["total"] == 1

@@ -222,15 +222,27 @@ def test_import_over_rest_and_nothing_stored_on_bad_input(tmp_path):
     store = SQLiteStore(tmp_path / "store")
     with TestClient(create_app(Settings(), store)) as client:
         body = graphml(LABELS, DEMO)
-        r = client.post(f"/memories/import?format=maniac-graphml&filename={NAME}", content=body)
+        r = client.post(
+            f"/memories/import?format=maniac-graphml&filename={NAME}",
+            headers={"Content-Type": "application/octet-stream"},
+            content=body,
+        )
         assert r.status_code == 201, r.text
         memory_id = r.json()["id"]
         assert client.get(f"/memories/{memory_id}").json()["name"] == "Chopping_99"
         chain = client.get(f"/memories/{memory_id}/esec").json()["items"][0]["esec"]
         assert chain["roles"]["M"] == "knife_1"
-        again = client.post("/memories/import?format=maniac-graphml&filename=elsewhere.xml", content=body)
+        again = client.post(
+            "/memories/import?format=maniac-graphml&filename=elsewhere.xml",
+            headers={"Content-Type": "application/octet-stream"},
+            content=body,
+        )
         assert again.status_code == 409  # the same bytes are the same memory
-        bad = client.post("/memories/import?format=maniac-graphml", content=b"<GraphML></GraphML>")
+        bad = client.post(
+            "/memories/import?format=maniac-graphml",
+            headers={"Content-Type": "application/octet-stream"},
+            content=b"<GraphML></GraphML>",
+        )
         assert bad.status_code == 422 and bad.json()["errors"][0]["pointer"] == "/KeyFrame"
         assert client.get("/memories").json()["total"] == 1
 

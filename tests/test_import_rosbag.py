@@ -102,7 +102,8 @@ def upload(client: TestClient, bag: Path, **params):
     query = "&".join(f"{k}={v}" for k, v in params.items())
     url = f"/memories/import?format=rosbag&{query}"
     if bag.is_file():
-        return client.post(f"{url}&filename={bag.name}", content=bag.read_bytes())
+        raw = {"Content-Type": "application/octet-stream"}
+        return client.post(f"{url}&filename={bag.name}", headers=raw, content=bag.read_bytes())
     parts = [("files", (p.name, p.read_bytes(), "application/octet-stream")) for p in sorted(bag.iterdir())]
     return client.post(url, files=parts)
 
@@ -167,11 +168,17 @@ def test_same_bag_twice_is_409_over_raw_body_multipart_zip_and_cli(client, tmp_p
     with zipfile.ZipFile(zipped, "w") as z:
         for p in folder.iterdir():
             z.write(p, f"renamed/{p.name}")
-    again = client.post("/memories/import", content=zipped.getvalue())  # no format: sniffed
+    again = client.post(
+        "/memories/import", headers={"Content-Type": "application/octet-stream"}, content=zipped.getvalue()
+    )  # no format: sniffed
     assert again.status_code == 409, again.text
     assert mid in again.json()["detail"]
     single = tf_bag(tmp_path / "one", "ros1", dynamic, static)
-    r = client.post("/memories/import?filename=whatever.bin", content=single.read_bytes())
+    r = client.post(
+        "/memories/import?filename=whatever.bin",
+        headers={"Content-Type": "application/octet-stream"},
+        content=single.read_bytes(),
+    )
     assert r.status_code == 201
     r2 = client.post("/memories/import", files={"bag": ("other-name.bag", single.read_bytes())})
     assert r2.status_code == 409
@@ -241,12 +248,21 @@ def test_corrupt_chunk_is_422_and_stores_nothing(client, tmp_path, flavour):
     m = Messages(flavour == "ros1")
     msgs = [("/tf", ns, m.tf_message(tfs)) for ns, tfs in dynamic]
     bag = write_bag(tmp_path / "broken", flavour, msgs, compress=True)
-    r = client.post("/memories/import?format=rosbag", content=_corrupt(bag, 0.5))
+    r = client.post(
+        "/memories/import?format=rosbag",
+        headers={"Content-Type": "application/octet-stream"},
+        content=_corrupt(bag, 0.5),
+    )
     assert r.status_code == 422, r.text
     assert "cannot be read" in r.json()["detail"] and "nothing stored" in r.json()["detail"]
     assert r.headers["content-type"].startswith("application/problem+json")
     truncated = bag.read_bytes()[: len(bag.read_bytes()) * 2 // 3]
-    assert client.post("/memories/import?format=rosbag", content=truncated).status_code == 422
+    assert (
+        client.post(
+            "/memories/import?format=rosbag", headers={"Content-Type": "application/octet-stream"}, content=truncated
+        ).status_code
+        == 422
+    )
     assert client.get("/memories").json()["total"] == 0
 
 
@@ -296,7 +312,9 @@ def test_a_ros2_folder_and_its_storage_file_alone_are_one_recording(client, tmp_
     assert out.exit_code == 0, out.output
     (stored,) = json.loads(out.stdout)
     storage = next(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
-    r = client.post("/memories/import", content=storage.read_bytes())
+    r = client.post(
+        "/memories/import", headers={"Content-Type": "application/octet-stream"}, content=storage.read_bytes()
+    )
     assert r.status_code == 409, r.text
     assert stored["id"] in r.json()["detail"]
     (folder / "metadata.yaml").write_text((folder / "metadata.yaml").read_text() + "\n# reindexed\n")

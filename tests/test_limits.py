@@ -166,17 +166,32 @@ def test_nested_entities_are_refused_before_parsing(store: SQLiteStore) -> None:
 def test_external_and_parameter_entities_are_refused(store: SQLiteStore) -> None:
     with client(store) as c:
         for entity in (b'<!ENTITY e SYSTEM "file:///etc/passwd">\n', b'<!ENTITY % p SYSTEM "http://127.0.0.1:1/x">\n'):
-            r = c.post("/memories/import?format=knowrob-owl", content=owl_with(entity))
+            r = c.post(
+                "/memories/import?format=knowrob-owl",
+                headers={"Content-Type": "application/octet-stream"},
+                content=owl_with(entity),
+            )
             assert problem(r, 422)["title"] == "Unsafe XML"
 
 
 def test_flat_entities_of_real_logs_are_accepted_within_the_budget(store: SQLiteStore) -> None:
     flat = b'<!ENTITY e "http://knowrob.org/kb/knowrob.owl#">\n'
     with client(store, max_xml_entity_bytes=10) as c:
-        body = problem(c.post("/memories/import?format=knowrob-owl", content=owl_with(flat)), 422)
+        body = problem(
+            c.post(
+                "/memories/import?format=knowrob-owl",
+                headers={"Content-Type": "application/octet-stream"},
+                content=owl_with(flat),
+            ),
+            422,
+        )
         assert "ROBOMEMORY_MAX_XML_ENTITY_BYTES" in body["detail"]
     with client(store) as c:
-        r = c.post("/memories/import?format=knowrob-owl", content=owl_with(flat))
+        r = c.post(
+            "/memories/import?format=knowrob-owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=owl_with(flat),
+        )
         assert r.status_code != 422 or "Unsafe XML" not in r.text  # screened through; the importer decides
 
 

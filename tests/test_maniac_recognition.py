@@ -111,7 +111,11 @@ def test_rest_import_train_classify_and_cluster_held_out_demonstrations(tmp_path
         demos_by_label: dict[str, list[str]] = {}
         for path in demos():
             name = "/".join(path.parts[-3:])
-            r = client.post(f"/memories/import?format=maniac-graphml&filename={name}", content=path.read_bytes())
+            r = client.post(
+                f"/memories/import?format=maniac-graphml&filename={name}",
+                headers={"Content-Type": "application/octet-stream"},
+                content=path.read_bytes(),
+            )
             assert r.status_code == 201, r.text
             demos_by_label.setdefault(path.parts[-3], []).append(r.json()["id"])
         train = [(m, label) for label, ids in demos_by_label.items() for m in ids[0::2]]

@@ -100,7 +100,14 @@ def test_owl_log_has_one_id_whichever_way_in(tmp_path: Path):
     assert pipeline.check_path(CRAM).id == stored
     assert "is stored already" in runner.invoke(cli, ["validate", str(CRAM), "--store", store]).output
     with TestClient(create_app(Settings(), SQLiteStore(tmp_path / "store"))) as client:
-        assert client.post("/memories/import?format=knowrob-owl", content=data).status_code == 409
+        assert (
+            client.post(
+                "/memories/import?format=knowrob-owl",
+                headers={"Content-Type": "application/octet-stream"},
+                content=data,
+            ).status_code
+            == 409
+        )
         multipart = client.post("/memories/import?format=knowrob-owl", files={"log": ("cram_log.owl", data)})
         assert multipart.status_code == 409
 
@@ -119,7 +126,11 @@ def test_an_importer_crash_is_a_422_with_its_traceback_in_the_log(tmp_path: Path
     accepts = importers.get_importer("knowrob-owl").accepts
     monkeypatch.setattr(pipeline, "get_importer", lambda fmt: importers.Importer(fmt, accepts, broken))
     with TestClient(create_app(Settings(), SQLiteStore(tmp_path / "store"))) as client:
-        r = client.post("/memories/import?format=knowrob-owl", content=b"<rdf:RDF/>")
+        r = client.post(
+            "/memories/import?format=knowrob-owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=b"<rdf:RDF/>",
+        )
     assert r.status_code == 422 and r.json()["title"] == "Import failed"
     assert "Traceback" not in r.text and "ZeroDivisionError: boom" in r.json()["detail"]
     crash = [rec for rec in caplog.records if rec.exc_info and rec.name == "service.pipeline"]

@@ -31,7 +31,11 @@ def load(live: LiveApp) -> None:
     live.post_memory(bare)
     path = PANCAKE / "pf_1.owl"
     if path.exists():
-        r = live.http.post("/memories/import?format=knowrob-owl&filename=pf_1.owl", content=path.read_bytes())
+        r = live.http.post(
+            "/memories/import?format=knowrob-owl&filename=pf_1.owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=path.read_bytes(),
+        )
         assert r.status_code == 201, r.text
         live.pancake = r.json()["id"]  # type: ignore[attr-defined]
 

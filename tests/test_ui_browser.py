@@ -74,7 +74,12 @@ def load_cram(live: Live) -> None:
     elif not CRAM_LOG.exists():
         live.cram_skip = f"shared CRAM log missing: {CRAM_LOG}"
     else:
-        r = live.http.post("/memories/import?format=knowrob-owl", content=CRAM_LOG.read_bytes(), timeout=120)
+        r = live.http.post(
+            "/memories/import?format=knowrob-owl",
+            headers={"Content-Type": "application/octet-stream"},
+            content=CRAM_LOG.read_bytes(),
+            timeout=120,
+        )
         assert r.status_code == 201, r.text
         live.cram = r.json()["id"]
 

@@ -127,7 +127,7 @@
     if (json) return { url: `/memories${q}`, init: { method: "POST", body: json, headers: { "content-type": "application/json" } }, json };
     if (owl) {
       const sep = q ? "&" : "?";
-      return { url: `/memories/import${q}${sep}format=knowrob-owl`, init: { method: "POST", body: owl }, json: null };
+      return { url: `/memories/import${q}${sep}format=knowrob-owl`, init: { method: "POST", body: owl, headers: { "content-type": owl.type || "application/rdf+xml" } }, json: null };
     }
     return null;
   }
