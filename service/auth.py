@@ -9,8 +9,10 @@ its own. `authorize` runs before every route (an app-wide dependency) and, in th
    the server's own nor a configured CORS origin): without preflight a cross-site form could
    still POST;
 2. finds the caller: while the store holds no token, authentication is off and the caller is
-   the (local) client; otherwise the bearer token, 401 without a valid one, 403 when its role
-   is too low;
+   the (local) client, provided the request names this machine (`Host`: a loopback name or one
+   in `ROBOMEMORY_ALLOWED_HOSTS`, else 421: a DNS-rebinding page reaches 127.0.0.1 through a
+   name of its own, and builds the "own origin" from it); otherwise the bearer token, 401
+   without a valid one, 403 when its role is too low;
 3. refuses a body whose content type the route does not declare (415): `text/plain` is how a
    cross-site page sends a body without preflight (a body without any content type is read as
    the route's first declared type, as clients of raw-body imports send it; a cross-site page
@@ -170,6 +172,66 @@ def check_media(request: Request, media: tuple[str, ...] | None) -> None:
         raise Problem.at(415, "Unsupported media type", "/header/content-type", detail, summary=detail)
 
 
+def host_name(value: str) -> str | None:
+    """The host of a `Host` header value (port dropped, brackets of an IPv6 literal dropped,
+    lower case, a trailing dot dropped); None when it is not one host and an optional port."""
+    value = value.strip().lower()
+    if value.startswith("["):
+        inside, bracket, rest = value[1:].partition("]")
+        if not bracket or (rest and not (rest.startswith(":") and rest[1:].isdigit())):
+            return None
+        return inside or None
+    name, colon, port = value.rpartition(":") if ":" in value else (value, "", "")
+    if colon and not port.isdigit():
+        return None
+    name = name.removesuffix(".")
+    if not name or any(c in name for c in "@/\\ :[]?#%"):
+        return None
+    return name
+
+
+def loopback_name(host: str) -> bool:
+    """`localhost`, or an address literal of the loopback network (127.0.0.0/8 written as a dotted
+    quad, ::1, ::ffff:127.x.x.x): names no DNS answer can point elsewhere."""
+    if host == "localhost":
+        return True
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    mapped = getattr(address, "ipv4_mapped", None)
+    return bool(address.is_loopback or (mapped is not None and mapped.is_loopback))
+
+
+def check_host(request: Request) -> None:
+    """With authentication off, the request must name this machine (see the module docstring):
+    exactly one `Host`, a loopback name or one of `ROBOMEMORY_ALLOWED_HOSTS`. In-process test
+    transports (a client that is no IP address) have no network peer to rebind and pass."""
+    address = request.scope.get("client")
+    if address and not _is_ip(address[0]):
+        return
+    given = [v.decode("latin-1") for k, v in request.scope.get("headers") or () if k == b"host"]
+    host = host_name(given[0]) if len(given) == 1 else None
+    allowed = {h.strip().lower().removesuffix(".") for h in request.app.state.settings.allowed_hosts}
+    if host is not None and (loopback_name(host) or host in allowed):
+        return
+    shown = ", ".join(repr(g) for g in given) or "none"
+    detail = (
+        f"authentication is off, so only requests to this machine's own names are served, not Host {shown} "
+        "(a page of another site can reach a local server through a name of its own); "
+        "add the name to ROBOMEMORY_ALLOWED_HOSTS or create a token"
+    )
+    raise Problem.at(421, "Misdirected request", "/header/host", detail, summary=detail)
+
+
+def _is_ip(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return True
+
+
 def _remote_host(host: str) -> bool:
     """A non-loopback IP address (test clients and sockets have no IP: not remote)."""
     try:
@@ -197,7 +259,9 @@ def identify(request: Request, needed: str) -> Caller:
     address = request.scope.get("client")
     client = address[0] if address else None
     if not tokens:
-        return open_caller(client)
+        caller = open_caller(client)  # a remote client first: it is refused whatever it names
+        check_host(request)
+        return caller
     bearer = _bearer(request)
     if needed == PUBLIC and not bearer:
         return Caller(None, f"client:{client or 'local'}")

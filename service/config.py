@@ -43,6 +43,10 @@ class Settings(BaseSettings):
     # ------------------------------------------------------------------ access
     #: origins allowed to call the API from a browser (CORS); empty: CORS is off
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    #: host names (besides localhost, 127.0.0.0/8 and [::1]) a request's `Host` may name while
+    #: authentication is off; any other is refused (421), so a DNS-rebinding page cannot reach
+    #: an open server through a name of its own
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(default_factory=list)
     #: requests one token (or, with auth off, one client address) may make per minute; 429 beyond
     rate_limit: int = Field(6000, ge=1)
     #: file the first admin token is written to when a server starts on a store without tokens
@@ -88,7 +92,7 @@ class Settings(BaseSettings):
     def _lower(cls, value: object) -> object:
         return value.lower() if isinstance(value, str) else value
 
-    @field_validator("cors_origins", mode="before")
+    @field_validator("cors_origins", "allowed_hosts", mode="before")
     @classmethod
     def _comma_list(cls, value: object) -> object:
         if isinstance(value, str):

@@ -60,7 +60,7 @@ def test_open_mode_serves_local_clients_only(store: SQLiteStore) -> None:
     with TestClient(app, client=("10.1.2.3", 5555)) as remote:
         r = remote.get("/memories")
         assert r.status_code == 403 and "only local clients" in r.json()["detail"]
-    with TestClient(app, client=("127.0.0.1", 5555)) as local:
+    with TestClient(app, base_url="http://127.0.0.1:8000", client=("127.0.0.1", 5555)) as local:
         assert local.get("/memories").status_code == 200
 
 
