@@ -29,6 +29,8 @@ class Settings(BaseSettings):
     data: str = "./var"
     #: SPARQL worker processes answering queries side by side
     sparql_workers: int = Field(2, ge=1)
+    #: SPARQL queries that may wait for a busy worker; one more is answered 429 with Retry-After
+    sparql_queue: int = Field(8, ge=0)
     #: memories whose pose lookups (frame tree + decoded buckets) stay warm in one app
     pose_services_kept: int = Field(32, ge=1)
     #: server processes of `robomemory serve` (each opens the store; SQLite in WAL mode or MongoDB)

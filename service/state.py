@@ -187,7 +187,8 @@ def query_context(
 
 def sparql_pool(app: FastAPI) -> sparql.SparqlPool:
     """The app's SPARQL workers, started on first use (`close_sparql` stops them)."""
-    return app_state(app, "sparql_pool", lambda: sparql.SparqlPool(app.state.settings.sparql_workers))
+    settings = app.state.settings
+    return app_state(app, "sparql_pool", lambda: sparql.SparqlPool(settings.sparql_workers, settings.sparql_queue))
 
 
 def close_sparql(app: FastAPI) -> None:

@@ -28,7 +28,7 @@ the SPARQL 1.1 JSON results format, at most `max_rows` solutions (more is a `Spa
 
 from __future__ import annotations
 
-import queue
+import queue as _queue
 import socket
 import subprocess
 import sys
@@ -84,6 +84,15 @@ class SparqlSyntaxError(SparqlError):
 
 class SparqlTooLarge(SparqlError):
     """More solutions than the caller accepts."""
+
+
+class SparqlBusy(SparqlError):
+    """Every worker is busy and the queue in front of them is full (or the wait for a worker
+    outlasted the query's own time limit): try again in `retry_after` seconds."""
+
+    def __init__(self, detail: str, retry_after: float):
+        super().__init__(detail)
+        self.retry_after = retry_after
 
 
 class SparqlTimeout(SparqlError):
@@ -353,24 +362,51 @@ class Ask:
 
 
 class SparqlPool:
-    """A few workers; a query takes a free one (waiting for one when all are busy)."""
+    """A few workers and a bounded queue in front of them: at most `size + queue` queries are
+    admitted at once (`admitted`; one more is a `SparqlBusy`), and an admitted query waits for a
+    free worker no longer than its own time limit. So waiting is bounded like running, and the
+    callers of a saturated pool never pile up on the threads that serve every other route."""
 
-    def __init__(self, size: int = 2):
+    def __init__(self, size: int = 2, queue: int = 8):
         self.workers = [SparqlWorker() for _ in range(size)]
-        self._free: queue.Queue[SparqlWorker] = queue.Queue()
+        self.capacity = size + queue
+        self._free: _queue.Queue[SparqlWorker] = _queue.Queue()
         for w in self.workers:
             self._free.put(w)
+        self._admitted = 0
+        self._count_lock = threading.Lock()
+
+    @property
+    def admitted_now(self) -> int:
+        return self._admitted
 
     @contextmanager
-    def worker(self) -> Iterator[SparqlWorker]:
-        w = self._free.get()
+    def admitted(self, retry_after: float) -> Iterator[None]:
+        """One place among the `capacity` queries the pool takes at once, else `SparqlBusy`."""
+        with self._count_lock:
+            if self._admitted >= self.capacity:
+                detail = f"{self._admitted} SPARQL queries are running or waiting, the most this server takes"
+                raise SparqlBusy(f"{detail} (ROBOMEMORY_SPARQL_WORKERS, ROBOMEMORY_SPARQL_QUEUE)", retry_after)
+            self._admitted += 1
+        try:
+            yield
+        finally:
+            with self._count_lock:
+                self._admitted -= 1
+
+    @contextmanager
+    def worker(self, wait: float | None = None) -> Iterator[SparqlWorker]:
+        try:
+            w = self._free.get(timeout=wait)
+        except _queue.Empty:
+            raise SparqlBusy(f"no SPARQL worker was free within {wait:g} s", wait or 1.0) from None
         try:
             yield w
         finally:
             self._free.put(w)
 
     def query(self, ask: Ask) -> dict[str, Any]:
-        with self.worker() as w:
+        with self.worker(ask.timeout) as w:
             return w.query(ask)
 
     def close(self) -> None:

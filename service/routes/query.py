@@ -7,9 +7,11 @@ problem+json whose `errors` point into the body (`/find/actions/during`);
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Annotated, Any
 
+import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
@@ -31,7 +33,7 @@ from service.interrupt import Interrupted, run_with_timeout
 from service.openapi import documented
 from service.problems import Problem
 from service.query_schema import QueryBody, StrictModel, as_query, parse_query
-from service.state import memory_key, pose_service, query_context, sparql_pool
+from service.state import app_state, memory_key, pose_service, query_context, sparql_pool
 
 SPARQL_RESULTS = "application/sparql-results+json"
 SPARQL_QUERY = "application/sparql-query"
@@ -149,6 +151,10 @@ async def sparql_request(request: Request, memory: str | None) -> tuple[str, str
 
 
 def sparql_problem(exc: sparql.SparqlError) -> Problem:
+    if isinstance(exc, sparql.SparqlBusy):
+        wait = str(max(1, math.ceil(exc.retry_after)))
+        detail = f"{exc.detail}; retry in {wait} s"
+        return Problem.at(429, "SPARQL busy", "", detail, summary=detail, headers={"Retry-After": wait})
     if isinstance(exc, sparql.SparqlTimeout):
         return Problem.at(
             422,
@@ -180,11 +186,24 @@ async def post_sparql(
     store, app = store_for(request), request.app
     settings = request.app.state.settings
 
+    pool = sparql_pool(app)
+
     def answer() -> dict[str, Any]:
         key = memory_key(store, memory_id)
         try:
-            return sparql.run(sparql_pool(app), store, memory_id, key, text, settings.sparql_timeout, settings.max_rows)
+            return sparql.run(pool, store, memory_id, key, text, settings.sparql_timeout, settings.max_rows)
         except sparql.SparqlError as exc:
             raise sparql_problem(exc) from None
 
-    return JSONResponse(await run_in_threadpool(answer), media_type=SPARQL_RESULTS)
+    try:
+        with pool.admitted(settings.sparql_timeout):  # on the event loop: a full queue costs no thread
+            result = await anyio.to_thread.run_sync(answer, limiter=sparql_threads(app, pool.capacity))
+    except sparql.SparqlBusy as exc:
+        raise sparql_problem(exc) from None
+    return JSONResponse(result, media_type=SPARQL_RESULTS)
+
+
+def sparql_threads(app: Any, capacity: int) -> anyio.CapacityLimiter:
+    """The threads SPARQL queries wait and run on: as many as the pool admits, none of them
+    taken from the pool that serves every other route."""
+    return app_state(app, "sparql_threads", lambda: anyio.CapacityLimiter(capacity))
