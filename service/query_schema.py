@@ -23,6 +23,7 @@ from pydantic import (
 )
 
 from memories.query import language, relations
+from memories.query.glob import MAX_PATTERN
 from memories.times import TimeFormatError, parse_time
 from service.deps import json_body
 from service.params import TIME_SCHEMA
@@ -131,8 +132,8 @@ GOAL = "goal (CRAM `goalContext`): exact, any case, or a glob such as `(OBJECT-P
 class NarrativeFilter(StrictModel):
     type: str | None = Field(None, description="ontology class (any case); subclasses match too")
     status: Literal["succeeded", "failed", "active", "cancelled"] | None = None
-    task: str | None = Field(None, description=TASK)
-    goal: str | None = Field(None, description=GOAL)
+    task: str | None = Field(None, description=TASK, max_length=MAX_PATTERN)
+    goal: str | None = Field(None, description=GOAL, max_length=MAX_PATTERN)
     object: str | None = Field(None, description="object id or type involved")
     role: str | None = Field(
         None, description="a participant plays this role class, any case (with `object`: that object)"
@@ -156,8 +157,8 @@ class FailureFilter(StrictModel):
     type: str | None = Field(None, description="failure class; subclasses match too")
     object: str | None = Field(None, description="the failed action involves this object id or type")
     action_type: str | None = Field(None, description="the failed action's class (any case); subclasses match too")
-    task: str | None = Field(None, description="the failed action's " + TASK)
-    goal: str | None = Field(None, description="the failed action's " + GOAL)
+    task: str | None = Field(None, description="the failed action's " + TASK, max_length=MAX_PATTERN)
+    goal: str | None = Field(None, description="the failed action's " + GOAL, max_length=MAX_PATTERN)
     during: WindowT | None = None
     occurs: WindowT | None = None
     within: WindowT | None = None

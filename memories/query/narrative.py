@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from fnmatch import fnmatchcase
 from typing import Any
 
+from memories.query import glob
 from memories.store.base import Store
 from ontology.loader import canonical_class, is_a, known_class, subclasses, superclasses
 from parsers.allen import holds_during, occurs_during
@@ -60,11 +60,12 @@ def plays(participant: dict[str, Any], roles: set[str]) -> bool:
 
 
 def text_matches(value: Any, pattern: str) -> bool:
-    """A task or goal against a filter: equal ignoring case, or a glob (`*`, `?`, `[…]`)."""
+    """A task or goal against a filter: equal ignoring case, or a glob (`*`, `?`, `[…]`, matched
+    in linear time by `memories.query.glob`)."""
     if value is None:
         return False
     text, pattern = str(value).casefold(), pattern.casefold()
-    return fnmatchcase(text, pattern) if any(c in pattern for c in "*?[") else text == pattern
+    return glob.matches(text, pattern) if any(c in pattern for c in "*?[") else text == pattern
 
 
 #: members that name objects; an annotation's `source` is its annotator, an agent (`AGENTS`).

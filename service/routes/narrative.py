@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 
+from memories.query import glob
 from memories.query.narrative import Selection, failures, page
 from service import encodings
 from service.deps import StoreDep, require_memory, store_for
@@ -16,6 +17,8 @@ from service.params import WINDOW, Limit, Offset, parse_window
 from service.state import listing
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
+TASK_GLOB = "task context: exact (any case) or a glob, e.g. PICK*"
+GOAL_GLOB = "goal: exact (any case) or a glob"
 
 
 def _listing(what: str):
@@ -25,8 +28,8 @@ def _listing(what: str):
         type: Annotated[str | None, Query(description="ontology class (any case); subclasses match too")] = None,
         object: Annotated[str | None, Query(description="object id or type")] = None,
         status: str | None = None,
-        task: Annotated[str | None, Query(description="task context: exact (any case) or a glob, e.g. PICK*")] = None,
-        goal: Annotated[str | None, Query(description="goal: exact (any case) or a glob")] = None,
+        task: Annotated[str | None, Query(description=TASK_GLOB, max_length=glob.MAX_PATTERN)] = None,
+        goal: Annotated[str | None, Query(description=GOAL_GLOB, max_length=glob.MAX_PATTERN)] = None,
         during: Annotated[str | None, Query(description=WINDOW + ": holds during (the item covers [a,b])")] = None,
         occurs: Annotated[str | None, Query(description=WINDOW + ": occurs during (closed intersection)")] = None,
         offset: Offset = 0,
