@@ -1,40 +1,168 @@
-"""The long schemathesis run over the service's own OpenAPI spec (the suite runs a few examples
-per operation; this runs many): every operation, with a token and without, no 5xx, every
-answer declared. See `tests/spec_conformance.py`.
+"""The long schemathesis runs over the service's own OpenAPI spec.
 
-    python bench/schemathesis_run.py --examples 100
-    python bench/schemathesis_run.py --quick          # 10 examples per operation
+Two runs, one process each, on a store holding the sample memories and one admin token:
 
-Ends with one line: `operations=… requests=… server_errors=… failures=… seconds=…`.
+1. schemathesis' own CLI against `robomemory serve` over HTTP with `--checks all` (every check:
+   server errors, declared statuses, content types, headers and schemas, negative data refused
+   and positive data accepted, unsupported methods answered 405 with `Allow`, ignored auth, ...),
+   every phase the time allows; failures counted by check from its NDJSON report;
+2. the in-process run of `tests/spec_conformance.py` (many examples per operation, with the
+   token and without).
+
+    python bench/schemathesis_run.py                   # 100 examples, CLI budget 600 s
+    python bench/schemathesis_run.py --quick           # <= 60 s: the CLI run only, 20 s budget
+
+Ends with one line of key=value figures: `cli_failures=` (all kinds), `spec_failures=` (the kinds
+the spec must never show: undeclared statuses or content types, 405 without `Allow`, schema-valid
+input refused, ignored auth), one `cli_<check>=` per failing check, then the in-process run's.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 # the repository in place of bench/ on the path: bench/http.py would shadow the standard library's http
-sys.path[0] = str(Path(__file__).resolve().parents[1])
+REPO = Path(__file__).resolve().parents[1]
+sys.path[0] = str(REPO)
 
-from tests.spec_conformance import run, served  # noqa: E402
+from tests.processes import running_service  # noqa: E402
+from tests.spec_conformance import Outcome, run, served  # noqa: E402
+
+BIN = Path(sys.executable).parent
+#: the kinds of failure the spec must never show (the OpenAPI faults)
+SPEC_KINDS = (
+    "status_code_conformance",
+    "content_type_conformance",
+    "response_headers_conformance",
+    "response_schema_conformance",
+    "unsupported_method",
+    "allow_header_conformance",
+    "positive_data_acceptance",
+    "negative_data_rejection",
+    "ignored_auth",
+    "not_a_server_error",
+)
+
+
+def cli(*args: str, store: Path) -> str:
+    env = {**os.environ, "LOG_LEVEL": "warning"}
+    env.pop("ROBOMEMORY_STORE", None)
+    command = [str(BIN / "robomemory"), *args, "--store", str(store)]
+    out = subprocess.run(command, env=env, capture_output=True, text=True)
+    out.check_returncode()
+    return out.stdout
+
+
+def failures_by_check(report: Path) -> tuple[Counter, int, list[str]]:
+    """(failures per check, test cases run, one line per distinct failure) from the NDJSON events."""
+    kinds: Counter = Counter()
+    cases, lines = 0, []
+    seen = set()
+    if not report.exists():
+        return kinds, cases, ["no report was written"]
+    for raw in report.read_text().splitlines():
+        event = json.loads(raw)
+        scenario = event.get("ScenarioFinished") or {}
+        recorder = scenario.get("recorder") or {}
+        cases += len(recorder.get("cases") or {})
+        operation = recorder.get("label") or "?"
+        for case_id, checks in (recorder.get("checks") or {}).items():
+            for check in checks:
+                if str(check.get("status")).lower() != "failure":
+                    continue
+                name = check.get("name", "?")
+                failure = (check.get("failure_info") or {}).get("failure") or {}
+                key = (operation, name, failure.get("title") or "")
+                if key in seen:
+                    continue
+                seen.add(key)
+                kinds[name] += 1
+                case = ((recorder.get("cases") or {}).get(case_id) or {}).get("value") or {}
+                sent = {k: case.get(k) for k in ("query", "path_parameters", "body") if case.get(k)}
+                message = " ".join(str(failure.get("message") or "").split())[:300]
+                lines.append(f"{operation}: {name}: {message} sent={json.dumps(sent, default=str)[:300]}")
+    return kinds, cases, lines
+
+
+def schemathesis_cli(store: Path, token: str, examples: int, budget: float, workers: int) -> tuple[Counter, int, list]:
+    env = {**os.environ, "LOG_LEVEL": "warning", "ROBOMEMORY_RATE_LIMIT": "10000000"}
+    env["ROBOMEMORY_QUERY_TIMEOUT"] = env["ROBOMEMORY_SPARQL_TIMEOUT"] = "5"
+    env.pop("ROBOMEMORY_STORE", None)
+    command = [str(BIN / "robomemory"), "serve", "--store", str(store)]
+    with running_service(command, env) as (base, _), tempfile.TemporaryDirectory() as reports:
+        report = Path(reports) / "events.ndjson"
+        st = [
+            str(BIN / "schemathesis"),
+            "run",
+            f"{base}/openapi.json",
+            "--checks",
+            "all",
+            "--max-examples",
+            str(examples),
+            "--max-time",
+            str(int(budget)),
+            "--workers",
+            str(workers),
+            "--header",
+            f"Authorization: Bearer {token}",
+            "--exclude-path-regex",
+            "/(consistency|derive)$",
+            "--wait-for-schema",
+            "120",
+            "--request-timeout",
+            "30",
+            "--suppress-health-check",
+            "all",
+            "--report",
+            "ndjson",
+            "--report-ndjson-path",
+            str(report),
+            "--no-color",
+        ]
+        out = subprocess.run(st, capture_output=True, text=True, timeout=budget + 300)
+        kinds, cases, lines = failures_by_check(report)
+        if out.returncode not in (0, 1):
+            lines.append(f"schemathesis exited {out.returncode}: {out.stderr[-2000:]}")
+        return kinds, cases, lines
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--examples", type=int, default=100, help="generated requests per operation")
-    parser.add_argument("--quick", action="store_true", help="10 per operation")
+    parser.add_argument("--budget", type=float, default=600.0, help="seconds for the CLI run")
+    parser.add_argument("--quick", action="store_true", help="a few examples, <= 60 s in all")
     args = parser.parse_args()
-    examples = 10 if args.quick else args.examples
+    examples, budget, inproc = (2, 20.0, 0) if args.quick else (args.examples, args.budget, args.examples)
     started = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="rm-schemathesis-") as tmp, served(Path(tmp)) as (app, token):
-        outcome = run(app, token, examples, seed=None)
-    for failure in outcome.failures:
-        print(failure, file=sys.stderr)
-    print(f"{outcome.figures()} seconds={time.monotonic() - started:.0f}".replace("statuses=", "statuses:"))
-    sys.exit(1 if outcome.failures else 0)
+    with tempfile.TemporaryDirectory(prefix="rm-schemathesis-") as tmp:
+        store = Path(tmp) / "store"
+        cli("samples", store=store)
+        token = cli("token", "create", "--role", "admin", store=store).strip().splitlines()[-1]
+        kinds, cases, lines = schemathesis_cli(store, token, examples, budget, 2)
+        outcome = Outcome()
+        if inproc:  # the suite's run with many examples (the quick run leaves it to the suite)
+            with served(Path(tmp) / "inproc") as (app, admin):
+                outcome = run(app, admin, inproc, seed=None)
+    for line in [*lines, *outcome.failures]:
+        print(line, file=sys.stderr)
+    spec = sum(kinds[k] for k in SPEC_KINDS)
+    per_check = " ".join(f"cli_{k}={n}" for k, n in sorted(kinds.items()))
+    server_errors = sum(n for s, n in outcome.statuses.items() if s >= 500)
+    inproc = (
+        f"inproc_operations={outcome.operations} inproc_requests={outcome.requests} "
+        f"inproc_server_errors={server_errors} inproc_failures={len(outcome.failures)}"
+    )
+    head = f"cli_cases={cases} cli_failures={sum(kinds.values())} spec_failures={spec}"
+    print(" ".join(x for x in (head, per_check, inproc, f"seconds={time.monotonic() - started:.0f}") if x))
+    sys.exit(1 if spec or outcome.failures else 0)
 
 
 if __name__ == "__main__":

@@ -263,8 +263,9 @@ def identify(request: Request, needed: str) -> Caller:
         check_host(request)
         return caller
     bearer = _bearer(request)
-    if needed == PUBLIC and not bearer:
-        return Caller(None, f"client:{client or 'local'}")
+    if needed == PUBLIC:  # public whatever the header holds: a valid token is still its caller
+        token = table.lookup(bearer, tokens) if bearer else None
+        return Caller(token, f"token:{token.id}") if token else Caller(None, f"client:{client or 'local'}")
     if bearer is None:
         raise unauthorized("this server needs a bearer token: send `Authorization: Bearer <token>`")
     token = table.lookup(bearer, tokens)

@@ -10,8 +10,9 @@ clock (`12.5`) or ISO 8601 (`2024-06-01T10:16:07.25Z`; no zone means UTC), parse
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Query
 from pydantic import BeforeValidator, WithJsonSchema
@@ -33,6 +34,19 @@ TIME_SCHEMA = {
 Time = Annotated[float, BeforeValidator(parse_time), WithJsonSchema(TIME_SCHEMA)]
 #: how an `a,b` window parameter is documented
 WINDOW = "a,b (seconds or ISO 8601)"
+_NUMBER = r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+_CLOCK = r"[T ][0-9]{2}:[0-9]{2}(?::[0-9]{2}(?:\.[0-9]+)?)?(?:[Zz]|[-+][0-9]{2}(?::?[0-9]{2})?)?"
+_ISO = rf"[0-9]{{4}}-[0-9]{{2}}-[0-9]{{2}}(?:{_CLOCK})?"
+_TIME = f"(?:{_NUMBER}|{_ISO})"
+#: the spelling of an `a,b` window, declared in the spec and checked first by `parse_window`, so
+#: the spec and the server refuse the same strings (the empty one included)
+WINDOW_PATTERN = f"^ *{_TIME} *, *{_TIME} *$"
+_WINDOW_RE = re.compile(WINDOW_PATTERN)
+
+
+def window_query(description: str) -> Any:
+    """The `Query` of an `a,b` window parameter: its pattern in the spec, `parse_window` checks it."""
+    return Query(description=f"{WINDOW}: {description}", json_schema_extra={"pattern": WINDOW_PATTERN})
 
 
 def comma_list(values: str | Iterable[str] | None) -> list[str]:
@@ -50,6 +64,8 @@ def parse_window(value: str | None, name: str) -> tuple[float, float] | None:
     if value is None:
         return None
     try:
+        if not _WINDOW_RE.match(value):
+            raise ValueError(value)
         a, b = (parse_time(x) for x in value.split(","))
     except ValueError:  # TimeFormatError too: not a number nor ISO 8601, or not finite
         raise Problem.at(

@@ -190,6 +190,14 @@ def install(app: FastAPI) -> None:
         return Problem.from_pydantic(exc.errors(), getattr(exc, "title", "Invalid request")).response()
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
-        detail = str(exc.detail)  # e.g. a multipart body without a boundary: the body as a whole
-        return Problem(exc.status_code, detail, errors=[{"pointer": "", "detail": detail}]).response()
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        title = detail = str(exc.detail)  # e.g. a multipart body without a boundary: the body as a whole
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # every method of the path, not only the first route's
+            from service.routing import allowed_methods
+
+            allow = allowed_methods(request.app.router.routes, request.scope)
+            headers["Allow"] = ", ".join(allow)
+            detail = f"{request.method} is not answered here; use {', '.join(allow)}"
+        errors = [{"pointer": "", "detail": detail}]
+        return Problem(exc.status_code, title, None if detail == title else detail, errors, headers=headers).response()

@@ -65,6 +65,22 @@ def ours_first(app: FastAPI, ours: list[Any]) -> None:
     app.router.routes[:] = [*ours, *(r for r in app.router.routes if id(r) not in kept)]
 
 
+def allowed_methods(routes: list[Any], scope: Any) -> list[str]:
+    """Every method some route of the table answers at the request's path (for a 405's `Allow`):
+    a path is often several routes, one per method, and Starlette names only the first's."""
+    from starlette.routing import Match
+
+    methods: set[str] = set()
+    for route in routes:
+        route_methods = getattr(route, "methods", None)
+        if not route_methods:
+            continue
+        match, _ = route.matches({**scope, "type": "http"})
+        if match in (Match.FULL, Match.PARTIAL):
+            methods |= set(route_methods)
+    return sorted(methods)
+
+
 def per_route(route: Any, name: str, build: Callable[[Any], T]) -> T:
     """`build(route)`, worked out once per route and kept on it as attribute `name` (what a
     guard needs of a route does not change while the app runs); anything that cannot keep it (no

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
+from pydantic import StringConstraints
 from starlette.responses import Response
 
 from memories import analytics
@@ -22,8 +23,8 @@ from service.state import KeyedCache, app_state, memory_key
 router = APIRouter(prefix="/analytics", tags=["analytics"])
 
 MemoryParam = Annotated[
-    list[str] | None,
-    Query(description="memory id; repeat it or give a comma list; omitted = all memories"),
+    list[Annotated[str, StringConstraints(min_length=1)]] | None,
+    Query(description="memory id; repeat it or give a comma list; omitted = all memories (an empty one is refused)"),
 ]
 
 

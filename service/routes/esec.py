@@ -71,12 +71,18 @@ def memory_ref(value: Any) -> str | dict[str, Any]:
     return ref
 
 
-_REF_SCHEMA = {"type": "string", "description": "memory id"}
-_PAIR_SCHEMA = {"type": "object", "properties": {"memory": {"type": "string"}, "action": {"type": "string"}}}
+_REF_SCHEMA = {"type": "string", "minLength": 1, "description": "memory id"}
+_PAIR_SCHEMA = {
+    "type": "object",
+    "required": ["memory"],
+    "additionalProperties": False,
+    "properties": {"memory": {"type": "string", "minLength": 1}, "action": {"type": ["string", "null"]}},
+}
+_INLINE_SCHEMA = {"type": "object", "not": {"required": ["memory"]}, "description": "ESEC JSON"}
 ChainRef = Annotated[
     str | dict[str, Any],
     PlainValidator(chain_ref),
-    WithJsonSchema({"oneOf": [_REF_SCHEMA, _PAIR_SCHEMA, {"type": "object", "description": "ESEC JSON"}]}),
+    WithJsonSchema({"oneOf": [_REF_SCHEMA, _PAIR_SCHEMA, _INLINE_SCHEMA]}),
 ]
 MemoryRef = Annotated[
     str | dict[str, Any], PlainValidator(memory_ref), WithJsonSchema({"oneOf": [_REF_SCHEMA, _PAIR_SCHEMA]})
@@ -84,6 +90,7 @@ MemoryRef = Annotated[
 Block = Literal["touching", "static", "dynamic"]
 Blocks = Annotated[list[Block], Field(min_length=1)]
 ModelName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,100}$")]
+SimilarityName = Annotated[str, WithJsonSchema({"type": "string", "enum": sorted(SIMILARITIES)})]
 
 
 class _Body(BaseModel):
@@ -99,7 +106,7 @@ def _similarity_name(value: str | None) -> str | None:
 class SimilarityBody(_Body):
     a: ChainRef
     b: ChainRef
-    method: str = "lcs"
+    method: SimilarityName = "lcs"
     blocks: Blocks = list(BLOCK_NAMES)
     _method = field_validator("method")(_similarity_name)
 
@@ -113,7 +120,7 @@ class Example(_Body):
 class ModelBody(_Body):
     name: ModelName
     examples: Annotated[list[Example], Field(min_length=1)]
-    similarity: str = "lcs"
+    similarity: SimilarityName = "lcs"
     blocks: Blocks = list(BLOCK_NAMES)
     epsilon_rule: Literal["cv", "min", "percentile"] = Field(
         "cv", description="cv: cross-validated clustering purity with a cluster-count penalty; min: the paper's rule"
@@ -128,7 +135,7 @@ class ClusterBody(_Body):
     memories: Annotated[list[MemoryRef], Field(min_length=1)]
     model: ModelName | None = None
     epsilon: Annotated[float | None, Field(ge=0, le=100)] = None
-    similarity: str | None = None
+    similarity: SimilarityName | None = None
     blocks: Blocks | None = None
     _method = field_validator("similarity")(_similarity_name)
 
@@ -164,7 +171,19 @@ def esec_text(items: Sequence[dict[str, Any]]) -> str:
     return "\n\n".join(parts) + ("\n" if parts else "")
 
 
-@router.get("/memories/{memory_id}/esec", summary="Stored ESEC chains: the whole memory's and each action's")
+@router.get(
+    "/memories/{memory_id}/esec",
+    summary="Stored ESEC chains: the whole memory's and each action's",
+    responses={
+        200: {
+            "description": "the chains: JSON, or with `format=text` the text form of `parsers.esec`",
+            "content": {
+                "application/json": {"schema": {"type": "object"}},
+                "text/plain": {"schema": {"type": "string"}},
+            },
+        }
+    },
+)
 def get_esec(
     memory_id: str,
     store: StoreDep,

@@ -13,7 +13,7 @@ from service import encodings
 from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
-from service.params import WINDOW, Limit, Offset, parse_window
+from service.params import Limit, Offset, parse_window, window_query
 from service.state import listing
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
@@ -30,8 +30,8 @@ def _listing(what: str):
         status: str | None = None,
         task: Annotated[str | None, Query(description=TASK_GLOB, max_length=glob.MAX_PATTERN)] = None,
         goal: Annotated[str | None, Query(description=GOAL_GLOB, max_length=glob.MAX_PATTERN)] = None,
-        during: Annotated[str | None, Query(description=WINDOW + ": holds during (the item covers [a,b])")] = None,
-        occurs: Annotated[str | None, Query(description=WINDOW + ": occurs during (closed intersection)")] = None,
+        during: Annotated[str | None, window_query("holds during (the item covers [a,b])")] = None,
+        occurs: Annotated[str | None, window_query("occurs during (closed intersection)")] = None,
         offset: Offset = 0,
         limit: Limit = 100,
     ) -> encodings.Json:

@@ -19,7 +19,7 @@ from memories.query.relations import RelationSelection, UnknownRelation, record_
 from memories.query.relations import select_relations as _select_relations
 from parsers.spatial import registry
 from service.deps import StoreDep, require_memory
-from service.params import WINDOW, Limit, Offset, comma_list, parse_window
+from service.params import Limit, Offset, comma_list, parse_window, window_query
 from service.problems import Problem
 
 router = APIRouter(tags=["relations"])
@@ -49,8 +49,8 @@ def list_relations(
         str | None,
         Query(description="name, symbol or calculus.Name (Above, Ab, inference.On) or a calculus; comma list"),
     ] = None,
-    during: Annotated[str | None, Query(description=WINDOW + ": holds during (the interval covers [a,b])")] = None,
-    occurs: Annotated[str | None, Query(description=WINDOW + ": occurs during (closed intersection)")] = None,
+    during: Annotated[str | None, window_query("holds during (the interval covers [a,b])")] = None,
+    occurs: Annotated[str | None, window_query("occurs during (closed intersection)")] = None,
     viewpoint: Annotated[
         str | None, Query(description="a frame of the memory (e.g. the robot's head): relations as seen from it")
     ] = None,
