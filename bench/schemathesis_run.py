@@ -10,7 +10,7 @@ Two runs, one process each, on a store holding the sample memories and one admin
    token and without).
 
     python bench/schemathesis_run.py                   # 100 examples, CLI budget 600 s
-    python bench/schemathesis_run.py --quick           # <= 60 s: the CLI run only, 20 s budget
+    python bench/schemathesis_run.py --quick           # <= 60 s: the CLI run only, 15 s budget
 
 Ends with one line of key=value figures: `cli_failures=` (all kinds), `spec_failures=` (the kinds
 the spec must never show: undeclared statuses or content types, 405 without `Allow`, schema-valid
@@ -140,7 +140,7 @@ def main() -> None:
     parser.add_argument("--budget", type=float, default=600.0, help="seconds for the CLI run")
     parser.add_argument("--quick", action="store_true", help="a few examples, <= 60 s in all")
     args = parser.parse_args()
-    examples, budget, inproc = (2, 20.0, 0) if args.quick else (args.examples, args.budget, args.examples)
+    examples, budget, inproc = (2, 15.0, 0) if args.quick else (args.examples, args.budget, args.examples)
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="rm-schemathesis-") as tmp:
         store = Path(tmp) / "store"

@@ -132,6 +132,16 @@ class ModelBody(_Body):
 
 
 class ClusterBody(_Body):
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={  # what the route checks: an `epsilon` or a trained `model`
+            "anyOf": [
+                {"required": ["epsilon"], "properties": {"epsilon": {"type": "number"}}},
+                {"required": ["model"], "properties": {"model": {"type": "string"}}},
+            ]
+        },
+    )
     memories: Annotated[list[MemoryRef], Field(min_length=1)]
     model: ModelName | None = None
     epsilon: Annotated[float | None, Field(ge=0, le=100)] = None

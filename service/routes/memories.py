@@ -126,7 +126,10 @@ async def import_memory(
     request: Request,
     store: StoreDep,
     caller: CallerDep,
-    format: Annotated[str | None, Query(description=f"{', '.join(IMPORTERS)}; default: from the parts")] = None,
+    format: Annotated[
+        str | None,
+        Query(description="default: from the parts", json_schema_extra={"enum": sorted(IMPORTERS)}),
+    ] = None,
     replace: bool = False,
     filename: Annotated[str | None, Query(description="name of a raw-body upload (names the memory)")] = None,
     topics: Annotated[

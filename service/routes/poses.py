@@ -158,9 +158,33 @@ def trajectory(
 
 
 # ------------------------------------------------------------------------------ batch
+def _given(name: str, kind: dict[str, Any]) -> dict[str, Any]:
+    return {"required": [name], "properties": {name: kind}}
+
+
+def _absent(name: str) -> dict[str, Any]:
+    return {"not": _given(name, {"not": {"type": "null"}})}
+
+
+#: the cross-field rules of `BatchPoses._one_source`, declared in the spec as well
+BATCH_RULES: dict[str, Any] = {
+    "oneOf": [
+        _given("times", {"type": "array"}),
+        _given("every", {"type": "number"}),
+        _given("at", {"not": {"type": "null"}}),
+    ],
+    "allOf": [
+        {"anyOf": [_absent("find"), _given("at", {"not": {"type": "null"}})]},
+        {"anyOf": [{"allOf": [_absent("start"), _absent("end")]}, _given("every", {"type": "number"})]},
+    ],
+}
+
+
 class BatchPoses(StrictModel):
     """One frame at many times: `times`, `every` seconds over a window, or `at` the start or end
     of each item `find` selects (query-language filters; default: every action)."""
+
+    model_config = {**StrictModel.model_config, "json_schema_extra": BATCH_RULES}
 
     frame: str = Field(min_length=1, description="frame name (with `at`: or an object id, its frame)")
     relative_to: str | None = Field(None, description="target frame; default: the frame's root")

@@ -180,7 +180,9 @@ def sparql_problem(exc: sparql.SparqlError) -> Problem:
 )
 async def post_sparql(
     request: Request,
-    memory: Annotated[str | None, Query(description="the memory, with an application/sparql-query body")] = None,
+    memory: Annotated[
+        str | None, Query(description="the memory, with an application/sparql-query body", min_length=1)
+    ] = None,
 ) -> JSONResponse:
     memory_id, text = await sparql_request(request, memory)
     store, app = store_for(request), request.app
