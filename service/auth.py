@@ -14,9 +14,8 @@ its own. `authorize` runs before every route (an app-wide dependency) and, in th
    name of its own, and builds the "own origin" from it); otherwise the bearer token, 401
    without a valid one, 403 when its role is too low;
 3. refuses a body whose content type the route does not declare (415): `text/plain` is how a
-   cross-site page sends a body without preflight (a body without any content type is read as
-   the route's first declared type, as clients of raw-body imports send it; a cross-site page
-   sending one is refused by step 1);
+   cross-site page sends a body without preflight (a body without exactly one content type is
+   refused before it is read, by `service.body`);
 4. counts the request against the caller's per-minute budget (429 with `Retry-After`).
 
 The caller is `request.state.caller`; `service.deps.get_store` hands routes the store as that
@@ -167,7 +166,7 @@ def check_media(request: Request, media: tuple[str, ...] | None) -> None:
     if media is None or not has_body:
         return
     given = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if given and given not in media:  # none at all: the body is read as the route's first type
+    if given not in media:  # none at all was refused already (`service.body`), before reading
         detail = f"content type {given or '(none)'!r} is not accepted here; send one of {', '.join(media)}"
         raise Problem.at(415, "Unsupported media type", "/header/content-type", detail, summary=detail)
 
@@ -206,11 +205,15 @@ def loopback_name(host: str) -> bool:
 def check_host(request: Request) -> None:
     """With authentication off, the request must name this machine (see the module docstring):
     exactly one `Host`, a loopback name or one of `ROBOMEMORY_ALLOWED_HOSTS`. In-process test
-    transports (a client that is no IP address) have no network peer to rebind and pass."""
+    transports (a client that is no IP address) have no network peer to rebind and pass; a
+    client name a proxy header set (uvicorn trusts `X-Forwarded-For` from 127.0.0.1, which a
+    rebinding page is) never does."""
+    headers = request.scope.get("headers") or ()
     address = request.scope.get("client")
-    if address and not _is_ip(address[0]):
+    forwarded = any(k in (b"x-forwarded-for", b"forwarded") for k, _ in headers)
+    if address and not _is_ip(address[0]) and not forwarded:
         return
-    given = [v.decode("latin-1") for k, v in request.scope.get("headers") or () if k == b"host"]
+    given = [v.decode("latin-1") for k, v in headers if k == b"host"]
     host = host_name(given[0]) if len(given) == 1 else None
     allowed = {h.strip().lower().removesuffix(".") for h in request.app.state.settings.allowed_hosts}
     if host is not None and (loopback_name(host) or host in allowed):

@@ -89,6 +89,8 @@ def content_type(headers: Iterable[tuple[bytes, bytes]]) -> bytes:
     """The one `Content-Type` of a request with a body; a `HeaderProblem` for none or several
     (a reader taking the first and a guard taking the last must never see two types)."""
     found = [value for key, value in headers if key == b"content-type"]
+    if len(found) == 1 and not media_of(found[0]):  # `Content-Type:` with nothing in it
+        found = []
     if len(found) == 1:
         return found[0]
     pointer = "/header/content-type"

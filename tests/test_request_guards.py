@@ -99,6 +99,12 @@ def test_every_body_that_is_no_upload_has_the_json_bound(c: TestClient, path: st
     assert "ROBOMEMORY_MAX_JSON" in problem(r, 413)["detail"]
 
 
+@pytest.mark.parametrize("value", ["", " ", ";charset=utf-8"])
+def test_an_empty_content_type_counts_as_none(c: TestClient, value: str) -> None:
+    r = c.post("/query", content=b'{"find": {"actions": {}}}', headers={"content-type": value})
+    problem(r, 415, "/header/content-type")
+
+
 def test_a_chunked_body_without_length_is_counted(c: TestClient) -> None:
     def chunks() -> Iterator[bytes]:
         data = big_json(2 * JSON_LIMIT)
@@ -192,6 +198,11 @@ def test_over_http_rebinding_is_refused_and_no_body_is_read_without_one_type(tmp
             assert r.status_code == 421, r.text
             assert c.get("/memories/m1").status_code == 200
             assert c.get("/memories/m1", headers={"Host": f"[::1]:{live.port}"}).status_code == 200
+            # uvicorn takes the client's name from X-Forwarded-For sent from 127.0.0.1: no way around
+            for forwarded in ("testclient", "127.0.0.1", "localhost"):
+                headers = {"Host": evil, "X-Forwarded-For": forwarded}
+                assert c.get("/memories/m1", headers=headers).status_code == 421, forwarded
+            assert c.get("/memories/m1", headers={"Host": evil, "Forwarded": "for=testclient"}).status_code == 421
         # headers declaring 100 MB and no type: answered at once, the body never sent
         head = f"POST /query HTTP/1.1\r\nHost: 127.0.0.1:{live.port}\r\nContent-Length: 100000000\r\n\r\n"
         assert raw_http(live.port, head).startswith("HTTP/1.1 415")
