@@ -221,8 +221,9 @@ def test_foreign_pages_cannot_post(store: SQLiteStore) -> None:
 
 
 def test_preflight_free_bodies_a_type_cannot_refuse_are_refused_by_origin(store: SQLiteStore) -> None:
-    """multipart/form-data (a cross-site form) and a body without a type (a `Blob` fetch) need no
-    preflight and are legitimate types here; the foreign (or `null`) `Origin` refuses them."""
+    """multipart/form-data (a cross-site form) needs no preflight and is a legitimate type here:
+    the foreign (or `null`) `Origin` refuses it; a body without a type (a `Blob` fetch) is
+    refused whatever its origin."""
     part = {"memory": ("m.json", json.dumps(doc("m1")), "application/json")}
     with client_for(store) as c:
         for origin in ("http://evil.example", "null"):
@@ -230,11 +231,11 @@ def test_preflight_free_bodies_a_type_cannot_refuse_are_refused_by_origin(store:
             r = c.post(
                 "/memories", content=json.dumps(doc("m1")).encode(), headers={"Origin": origin, "Content-Type": ""}
             )
-            assert r.status_code == 403
+            assert r.status_code == 415  # no type at all: refused before the body is read
             assert c.post("/memories/m1/derive", headers={"Origin": origin}).status_code == 403
         assert c.get("/memories").json()["total"] == 0
         untyped = c.post("/memories", content=json.dumps(doc("m1")).encode(), headers={"Content-Type": ""})
-        assert untyped.status_code == 201  # no type at all: read as the first declared (JSON)
+        assert untyped.status_code == 415  # a body needs exactly one type, whoever sends it
         assert c.post("/memories?replace=true", files=part).status_code == 201
 
 
