@@ -34,9 +34,9 @@ TIME_SCHEMA = {
 Time = Annotated[float, BeforeValidator(parse_time), WithJsonSchema(TIME_SCHEMA)]
 #: how an `a,b` window parameter is documented
 WINDOW = "a,b (seconds or ISO 8601)"
-_NUMBER = r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
-_CLOCK = r"[T ][0-9]{2}:[0-9]{2}(?::[0-9]{2}(?:\.[0-9]+)?)?(?:[Zz]|[-+][0-9]{2}(?::?[0-9]{2})?)?"
-_ISO = rf"[0-9]{{4}}-[0-9]{{2}}-[0-9]{{2}}(?:{_CLOCK})?"
+_NUMBER = r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]{1,2})?"  # finite: at most e99
+_CLOCK = r"[T ](?:[01][0-9]|2[0-3]):[0-5][0-9](?::[0-5][0-9](?:\.[0-9]+)?)?(?:[Zz]|[-+][01][0-9](?::?[0-5][0-9])?)?"
+_ISO = rf"[0-9]{{4}}-(?:0[1-9]|1[0-2])-(?:0[1-9]|[12][0-9]|3[01])(?:{_CLOCK})?"
 _TIME = f"(?:{_NUMBER}|{_ISO})"
 #: the spelling of an `a,b` window, declared in the spec and checked first by `parse_window`, so
 #: the spec and the server refuse the same strings (the empty one included)
