@@ -13,8 +13,10 @@ Two runs, one process each, on a store holding the sample memories and one admin
     python bench/schemathesis_run.py --quick           # <= 60 s: the CLI run only, 15 s budget
 
 Ends with one line of key=value figures: `cli_failures=` (all kinds), `spec_failures=` (the kinds
-the spec must never show: undeclared statuses or content types, 405 without `Allow`, schema-valid
-input refused, ignored auth), one `cli_<check>=` per failing check, then the in-process run's.
+the spec must never show: undeclared statuses, content types or headers, 405 without `Allow`,
+schema-invalid input accepted, ignored auth, server errors; the run fails on any),
+`content_refusals=` (schema-valid input refused for its content, see `CONTENT_KIND`), one
+`cli_<check>=` per failing check, then the in-process run's.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from tests.processes import running_service  # noqa: E402
 from tests.spec_conformance import Outcome, run, served  # noqa: E402
 
 BIN = Path(sys.executable).parent
-#: the kinds of failure the spec must never show (the OpenAPI faults)
+#: the kinds of failure the spec must never show (the OpenAPI faults): the run fails on any
 SPEC_KINDS = (
     "status_code_conformance",
     "content_type_conformance",
@@ -45,11 +47,15 @@ SPEC_KINDS = (
     "response_schema_conformance",
     "unsupported_method",
     "allow_header_conformance",
-    "positive_data_acceptance",
     "negative_data_rejection",
     "ignored_auth",
     "not_a_server_error",
 )
+#: schema-valid input refused: counted apart (`content_refusals=`), since what remains of it is
+#: content a JSON Schema cannot state (SPARQL grammar, a window's end before its start, the
+#: query language's cross-field rules, an uploaded file's bytes, a configured bound); the
+#: spec's own gaps of this kind (empty parameters) are regression tests
+CONTENT_KIND = "positive_data_acceptance"
 
 
 def cli(*args: str, store: Path) -> str:
@@ -154,13 +160,14 @@ def main() -> None:
     for line in [*lines, *outcome.failures]:
         print(line, file=sys.stderr)
     spec = sum(kinds[k] for k in SPEC_KINDS)
+    content = kinds[CONTENT_KIND]
     per_check = " ".join(f"cli_{k}={n}" for k, n in sorted(kinds.items()))
     server_errors = sum(n for s, n in outcome.statuses.items() if s >= 500)
     inproc = (
         f"inproc_operations={outcome.operations} inproc_requests={outcome.requests} "
         f"inproc_server_errors={server_errors} inproc_failures={len(outcome.failures)}"
     )
-    head = f"cli_cases={cases} cli_failures={sum(kinds.values())} spec_failures={spec}"
+    head = f"cli_cases={cases} cli_failures={sum(kinds.values())} spec_failures={spec} content_refusals={content}"
     print(" ".join(x for x in (head, per_check, inproc, f"seconds={time.monotonic() - started:.0f}") if x))
     sys.exit(1 if spec or outcome.failures else 0)
 
