@@ -133,7 +133,7 @@ def schemathesis_cli(store: Path, token: str, examples: int, budget: float, work
             str(report),
             "--no-color",
         ]
-        out = subprocess.run(st, capture_output=True, text=True, timeout=budget + 300)
+        out = subprocess.run(st, capture_output=True, text=True, timeout=budget + 300, cwd=reports)  # its cache there
         kinds, cases, lines = failures_by_check(report)
         if out.returncode not in (0, 1):
             lines.append(f"schemathesis exited {out.returncode}: {out.stderr[-2000:]}")
