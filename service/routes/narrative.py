@@ -7,16 +7,19 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Query, Request
 from starlette.concurrency import run_in_threadpool
 
+from memories.query import glob
 from memories.query.narrative import Selection, failures, page
 from service import encodings
 from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
-from service.params import WINDOW, Limit, Offset, parse_window
+from service.params import Limit, Offset, parse_window, window_query
 from service.problems import Problem
 from service.state import listing
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
+TASK_GLOB = "task context: exact (any case) or a glob, e.g. PICK*"
+GOAL_GLOB = "goal: exact (any case) or a glob"
 
 NESTED = (
     "actions only; all: every level of a task as its own item (a KnowRob PuttingDownAnObject and the CRAM "
@@ -31,10 +34,10 @@ def _listing(what: str):
         type: Annotated[str | None, Query(description="ontology class (any case); subclasses match too")] = None,
         object: Annotated[str | None, Query(description="object id or type")] = None,
         status: str | None = None,
-        task: Annotated[str | None, Query(description="task context: exact (any case) or a glob, e.g. PICK*")] = None,
-        goal: Annotated[str | None, Query(description="goal: exact (any case) or a glob")] = None,
-        during: Annotated[str | None, Query(description=WINDOW + ": holds during (the item covers [a,b])")] = None,
-        occurs: Annotated[str | None, Query(description=WINDOW + ": occurs during (closed intersection)")] = None,
+        task: Annotated[str | None, Query(description=TASK_GLOB, max_length=glob.MAX_PATTERN)] = None,
+        goal: Annotated[str | None, Query(description=GOAL_GLOB, max_length=glob.MAX_PATTERN)] = None,
+        during: Annotated[str | None, window_query("holds during (the item covers [a,b])")] = None,
+        occurs: Annotated[str | None, window_query("occurs during (closed intersection)")] = None,
         nested: Annotated[Literal["all"] | None, Query(description=NESTED)] = None,
         offset: Offset = 0,
         limit: Limit = 100,
