@@ -16,6 +16,7 @@ from service import openapi, problems
 from service.auth import PUBLIC, authorize, role
 from service.body import BodyGuard
 from service.config import Settings
+from service.interrupt import require_async_exc
 from service.request_id import RequestId
 from service.routes import ui
 from service.routing import add_routes, ours_first
@@ -58,6 +59,7 @@ def public_docs(app: FastAPI, docs: tuple[str, ...] = DOCS) -> None:
 
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
     settings = settings or Settings()
+    require_async_exc()  # fail closed: no service whose query time limit cannot stop a query
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

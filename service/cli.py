@@ -211,6 +211,7 @@ def serve(
             http=header_timeout_protocol(settings.header_timeout),
         )
         return
+    header_timeout_protocol(settings.header_timeout)  # fail closed here, not in each worker
     st.close()
     # each worker process builds its own app from the environment (service.app.worker_app)
     os.environ.update({"ROBOMEMORY_STORE": settings.store_url(), "ROBOMEMORY_LOG_LEVEL": level})

@@ -7,6 +7,11 @@ language walking memories, rows and poses) stops within microseconds, native cal
 SQLite statement, one numpy operation) when they return. The work must be read-only or keep
 its state consistent under an exception (`with` blocks, no half-updated shared structures):
 the query language only reads the store.
+
+Fail closed: `PyThreadState_SetAsyncExc` is CPython's C API, reached through `ctypes.pythonapi`.
+An interpreter without it (not CPython) makes `require_async_exc` raise `InterruptUnsupported`,
+which `service.app.create_app` calls, so the service refuses to start rather than run queries
+it cannot stop; a call that reaches no thread (the API changed under us) raises it too.
 """
 
 from __future__ import annotations
@@ -28,9 +33,36 @@ class Interrupted(Exception):
         self.seconds = seconds
 
 
+class InterruptUnsupported(RuntimeError):
+    """This interpreter cannot raise an exception in another thread: no query time limit."""
+
+
+#: the C function (`ctypes.pythonapi`'s attribute) that raises in another thread
+ASYNC_EXC = "PyThreadState_SetAsyncExc"
+
+
+def require_async_exc() -> Callable[..., int]:
+    """CPython's `PyThreadState_SetAsyncExc`, or `InterruptUnsupported`."""
+    api = getattr(ctypes, "pythonapi", None)
+    call = getattr(api, ASYNC_EXC, None) if api is not None else None
+    if call is None:
+        raise InterruptUnsupported(
+            f"this interpreter has no {ASYNC_EXC} (CPython's C API): queries could not be stopped at "
+            "ROBOMEMORY_QUERY_TIMEOUT; run the service on CPython"
+        )
+    call.argtypes = [ctypes.c_ulong, ctypes.py_object]
+    call.restype = ctypes.c_int
+    return call  # type: ignore[no-any-return]
+
+
 def _raise_in(thread: threading.Thread, exc: type[BaseException]) -> None:
     assert thread.ident is not None
-    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident), ctypes.py_object(exc))
+    call = require_async_exc()
+    changed = call(thread.ident, exc)
+    if changed != 1:
+        if changed > 1:  # as CPython's documentation says: undo, it reached more than one thread
+            call(thread.ident, None)
+        raise InterruptUnsupported(f"{ASYNC_EXC} reached {changed} threads, not the one running the work")
 
 
 def run_with_timeout(work: Callable[[], T], seconds: float) -> T:

@@ -13,31 +13,88 @@ handler does that work once, when the route is built:
   pydantic validation, the same `RequestValidationError`, so the same problem+json pointers);
 * the endpoint, a coroutine declared to answer a `Response`, is awaited with them.
 
-Only routes of that shape can be lean: path and scalar query parameters, the `Request`, an
-answer the endpoint encodes itself, guards that take nothing but the request. Any other shape
-(a body, a sequence parameter, a guard with parameters of its own, a plain function) gets
-FastAPI's standard handler, so leanness never changes behaviour. Dependency overrides are not
-consulted on lean routes.
+Only routes of that shape can be lean: path and scalar query parameters (str, int, float,
+bool, an Enum or a Literal, optional or not), the `Request`, an answer the endpoint encodes
+itself, guards that take nothing but the request. Any other shape (a body, a sequence
+parameter, a query-parameter model, a parameter with a validation alias, a guard with
+parameters of its own, a plain function) gets FastAPI's standard handler.
+
+What differs from FastAPI, exactly:
+
+* `app.dependency_overrides`: while the app holds any override, lean routes answer through
+  FastAPI's standard handler (so overrides behave as in FastAPI; only the speed differs);
+* a repeated scalar query parameter: the last value is read, as FastAPI reads it;
+* a route included with `include_router` (not declared on the app's router, as
+  `service.routing` declares ours) is served by FastAPI's standard handler: only the handler
+  FastAPI builds while the route is declared is lean, from the route's own dependant.
+
+Fail closed: no private name of FastAPI is read. What is read of FastAPI's public-but-internal
+structures (`Dependant` and its fields, listed in `DEPENDANT_FIELDS` / `FIELD_ATTRIBUTES`) is
+checked when the route is built; a FastAPI that lacks any of it makes the route refuse to
+build (`LeanUnsupported`, at start-up), never a handler that skips a guard.
 """
 
 from __future__ import annotations
 
+import enum
 import inspect
+import types
+import typing
 from collections.abc import Awaitable, Callable, Coroutine, Mapping
 from copy import deepcopy
 from dataclasses import dataclass
-from typing import Any, get_type_hints
+from typing import Annotated, Any, Literal, Union, get_args, get_origin, get_type_hints
 
-from fastapi import routing
 from fastapi.dependencies.models import Dependant
 from fastapi.exceptions import RequestValidationError
-from fastapi.routing import APIRoute
+from fastapi.routing import APIRoute, request_response
 from starlette.requests import Request
 from starlette.responses import Response
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 Handler = Callable[[Request], Coroutine[Any, Any, Response]]
 Guard = Callable[[Request], Awaitable[Any]]
+
+
+#: what the lean handler reads of a `Dependant` (checked when a route is built)
+DEPENDANT_FIELDS = (
+    "path_params",
+    "query_params",
+    "header_params",
+    "cookie_params",
+    "body_params",
+    "dependencies",
+    "call",
+    "request_param_name",
+    "websocket_param_name",
+    "http_connection_param_name",
+    "response_param_name",
+    "background_tasks_param_name",
+    "security_scopes_param_name",
+)
+#: what it reads of each parameter's field
+FIELD_ATTRIBUTES = ("name", "alias", "field_info", "validate")
+#: annotations read as one string and validated as FastAPI validates them
+SCALARS = (str, int, float, bool)
+
+
+class LeanUnsupported(RuntimeError):
+    """The installed FastAPI lacks what a lean route reads: the route refuses to build."""
+
+
+def check_fastapi(dependant: Any) -> None:
+    """Raise `LeanUnsupported` unless `dependant` (and its parameters' fields) have every
+    attribute the lean handler reads."""
+    missing = [name for name in DEPENDANT_FIELDS if not hasattr(dependant, name)]
+    fields = [*getattr(dependant, "path_params", ()), *getattr(dependant, "query_params", ())]
+    missing += sorted({f"field.{a}" for f in fields for a in FIELD_ATTRIBUTES if not hasattr(f, a)})
+    if missing:
+        import fastapi
+
+        raise LeanUnsupported(
+            f"FastAPI {fastapi.__version__}: a route's Dependant no longer has {', '.join(missing)} "
+            "(service.lean reads them); install a FastAPI within the range pyproject.toml declares"
+        )
 
 
 #: defaults shared as they are (FastAPI deep-copies a default per request; these cannot change)
@@ -84,11 +141,25 @@ class Param:
             values[self.name] = value
 
 
-def _scalar(field: Any) -> bool:
-    """A parameter read as one string (not a list of repeated ones)."""
-    from fastapi._compat import field_annotation_is_sequence
+def scalar_annotation(annotation: Any) -> bool:
+    """A type read from one string: `SCALARS`, an Enum, a Literal of them, optional or not (a
+    list, a model or anything else is left to FastAPI)."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return scalar_annotation(get_args(annotation)[0])
+    if origin is Union or origin is types.UnionType:
+        return all(a is type(None) or scalar_annotation(a) for a in get_args(annotation))
+    if origin is Literal:
+        return all(isinstance(a, SCALARS) for a in get_args(annotation))
+    if origin is not None or annotation is typing.Any:
+        return False
+    return isinstance(annotation, type) and (annotation in SCALARS or issubclass(annotation, enum.Enum))
 
-    return not field_annotation_is_sequence(field.field_info.annotation)
+
+def _scalar(field: Any) -> bool:
+    """A parameter read as one string by its one alias (not a list, a model, another alias)."""
+    info = field.field_info
+    return getattr(info, "validation_alias", None) is None and scalar_annotation(info.annotation)
 
 
 def _guard(dep: Dependant) -> Guard | None:
@@ -115,8 +186,12 @@ def _answers_response(endpoint: Callable[..., Any]) -> bool:
     return isinstance(answer, type) and issubclass(answer, Response)
 
 
-def lean_handler(dependant: Dependant) -> Handler | None:
-    """The lean handler of a route's (effective) dependant, or None when its shape needs FastAPI's."""
+def lean_handler(
+    dependant: Dependant, standard: Handler | None = None, overrides: Callable[[], Any] | None = None
+) -> Handler | None:
+    """The lean handler of a route's dependant, or None when its shape needs FastAPI's. While
+    `overrides()` (the app's `dependency_overrides`) holds anything, requests go to `standard`."""
+    check_fastapi(dependant)
     guards = [_guard(d) for d in dependant.dependencies]
     endpoint = dependant.call
     lean = (
@@ -137,6 +212,8 @@ def lean_handler(dependant: Dependant) -> Handler | None:
     checks = [g for g in guards if g is not None]
 
     async def handler(request: Request) -> Response:
+        if standard is not None and overrides is not None and overrides():
+            return await standard(request)
         for check in checks:
             await check(request)
         values: dict[str, Any] = {}
@@ -159,13 +236,17 @@ def lean_handler(dependant: Dependant) -> Handler | None:
     return handler
 
 
-def lean_app(handler: Handler) -> ASGIApp:
+def lean_app(handler: Handler, standard: ASGIApp | None = None, overrides: Callable[[], Any] | None = None) -> ASGIApp:
     """The ASGI app of a lean route: the handler's answer, sent. FastAPI's (`request_response`)
     also opens two exit stacks per request, for dependencies with `yield` and uploaded files (a
     lean route has neither), and answers exceptions with the app's handlers, which
-    `ExceptionMiddleware` does around the router anyway, with the same handlers."""
+    `ExceptionMiddleware` does around the router anyway, with the same handlers. While
+    `overrides()` holds anything, requests go to `standard` (FastAPI's app of the route)."""
 
     async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        if standard is not None and overrides is not None and overrides():
+            await standard(scope, receive, send)  # FastAPI's app, which reads the overrides
+            return
         response = await handler(Request(scope, receive, send))
         await response(scope, receive, send)
 
@@ -175,37 +256,41 @@ def lean_app(handler: Handler) -> ASGIApp:
 class LeanRoute(APIRoute):
     """An `APIRoute` answered by `lean_handler` when its shape allows (see the module docstring).
 
-    FastAPI builds a route's handler when the route is declared, from the route's dependant, and
-    again once per inclusion of its router, from the inclusion's effective dependant (the app-wide
-    guards among its dependencies). The lean handler runs exactly the dependencies of the
-    dependant it is built from, so each is lean or standard on its own: a route declared on the
-    app's router (`service.routing`) is served with its own dependant (and by `lean_app`, unless
-    it has a body limit of its own), an included one with the inclusion's.
+    FastAPI builds a route's handler when the route is declared, from the route's own dependant
+    (with the dependencies of the router it is declared on: the app-wide guards for a route
+    declared on the app's router, as `service.routing` declares ours), and may build it again
+    for each inclusion of its router, with the inclusion's dependencies. Only the first is lean:
+    any later build gets FastAPI's standard handler, whatever the installed FastAPI passes to
+    it, so a lean handler never runs fewer guards than FastAPI's would.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._own_lean: Handler | None = None
-        super().__init__(*args, **kwargs)
-        if self._own_lean is not None and self.max_body_size is None:
-            self.app = lean_app(self._own_lean)
+        self._standard: Handler | None = None
+        self._declaring = True
+        try:
+            super().__init__(*args, **kwargs)
+        finally:
+            self._declaring = False
+        if self._own_lean is not None and self._standard is not None and self.max_body_size is None:
+            self.app = lean_app(self._own_lean, request_response(self._standard), self._overrides)
+
+    def _overrides(self) -> Any:
+        provider = self.dependency_overrides_provider
+        return getattr(provider, "dependency_overrides", None) if provider is not None else None
 
     def get_route_handler(self) -> Handler:
         standard = super().get_route_handler()
-        # FastAPI keeps the inclusion being built in a context variable of its routing module
-        context = getattr(routing, "_effective_route_context_var", None)
-        effective = context.get() if context is not None else None
-        if effective is None:
-            dependant = getattr(self, "dependant", None)
-        elif getattr(effective, "original_route", None) is self:
-            dependant = getattr(effective, "dependant", None)
-        else:
-            return standard
-        handler = lean_handler(dependant) if isinstance(dependant, Dependant) else None
+        if not self._declaring or self._own_lean is not None:
+            return standard  # an inclusion's build (or a build FastAPI asks again): FastAPI's own
+        dependant = getattr(self, "dependant", None)
+        if not isinstance(dependant, Dependant):
+            raise LeanUnsupported(f"{self.path}: FastAPI's route has no Dependant (service.lean reads it)")
+        handler = lean_handler(dependant, standard, self._overrides)
         if handler is None:
             return standard
-        self.lean_dependants = [*getattr(self, "lean_dependants", ()), dependant]
-        if effective is None:
-            self._own_lean = handler
+        self.lean_dependants = [dependant]
+        self._own_lean, self._standard = handler, standard
         return handler
 
 

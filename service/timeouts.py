@@ -10,6 +10,14 @@ guards close that:
 * `timed(receive, seconds)` (applied by `service.body`): each chunk of a request body must
   arrive within `seconds` of the previous one (and the first within `seconds` of the headers),
   else 408.
+
+Fail closed: the protocol subclasses uvicorn's `HttpToolsProtocol`, an internal class, and
+relies on four of its methods being the ones uvicorn and httptools call (`connection_made`,
+`connection_lost`, `on_message_begin`, `on_headers_complete`: asyncio's and httptools' callback
+names). Its loop and transport are its own (`asyncio.get_running_loop()`, the transport handed
+to `connection_made`). An uvicorn without the class or those methods makes
+`header_timeout_protocol` raise `ProtocolUnsupported`, so `serve` refuses to start rather than
+serve without the header timeout.
 """
 
 from __future__ import annotations
@@ -19,9 +27,40 @@ import json
 from typing import Any
 
 from starlette.types import Message, Receive
-from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from service.problems import MEDIA_TYPE, Problem
+
+#: where uvicorn keeps its httptools protocol, and the methods the subclass overrides
+UVICORN_PROTOCOL = ("uvicorn.protocols.http.httptools_impl", "HttpToolsProtocol")
+OVERRIDDEN = ("connection_made", "connection_lost", "on_message_begin", "on_headers_complete")
+
+
+class ProtocolUnsupported(RuntimeError):
+    """The installed uvicorn lacks what the header timeout relies on: `serve` refuses to start."""
+
+
+def uvicorn_protocol() -> type:
+    """uvicorn's httptools protocol class, checked to have the methods the subclass overrides."""
+    import importlib
+
+    import uvicorn
+
+    module, name = UVICORN_PROTOCOL
+    try:
+        base = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ProtocolUnsupported(
+            f"uvicorn {uvicorn.__version__} has no {module}.{name} ({exc}): the header timeout "
+            "(ROBOMEMORY_HEADER_TIMEOUT) cannot be applied; install a uvicorn (with httptools) within the "
+            "range pyproject.toml declares"
+        ) from None
+    missing = [m for m in OVERRIDDEN if not callable(getattr(base, m, None))]
+    if not isinstance(base, type) or missing:
+        raise ProtocolUnsupported(
+            f"uvicorn {uvicorn.__version__}: {module}.{name} no longer has {', '.join(missing) or 'a class'}: "
+            "the header timeout cannot be applied; install a uvicorn within the range pyproject.toml declares"
+        )
+    return base
 
 
 class BodyTimedOut(Exception):
@@ -53,20 +92,24 @@ def timed(receive: Receive, seconds: float) -> Receive:
     return timed_receive
 
 
-def header_timeout_protocol(seconds: float) -> type[HttpToolsProtocol]:
-    """uvicorn's `http=` protocol class closing connections whose headers take over `seconds`."""
+def header_timeout_protocol(seconds: float) -> type:
+    """uvicorn's `http=` protocol class closing connections whose headers take over `seconds`
+    (`ProtocolUnsupported` if the installed uvicorn lacks what it relies on)."""
+    base: Any = uvicorn_protocol()
 
-    class HeaderTimeoutProtocol(HttpToolsProtocol):
+    class HeaderTimeoutProtocol(base):  # type: ignore[misc]
         header_timeout = seconds
 
-        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
-            super().connection_made(transport)
+        def connection_made(self, transport: asyncio.Transport) -> None:
             self._header_timer: asyncio.TimerHandle | None = None
+            self._header_transport = transport
+            self._header_loop = asyncio.get_running_loop()
+            super().connection_made(transport)
             self._arm_header_timer()
 
         def _arm_header_timer(self) -> None:
             if self._header_timer is None:
-                self._header_timer = self.loop.call_later(self.header_timeout, self._headers_too_slow)
+                self._header_timer = self._header_loop.call_later(self.header_timeout, self._headers_too_slow)
 
         def _disarm_header_timer(self) -> None:
             if self._header_timer is not None:
@@ -87,7 +130,8 @@ def header_timeout_protocol(seconds: float) -> type[HttpToolsProtocol]:
 
         def _headers_too_slow(self) -> None:
             self._header_timer = None
-            if self.transport.is_closing():
+            transport = self._header_transport
+            if transport.is_closing():
                 return
             detail = f"the request headers took longer than {self.header_timeout:g} s (ROBOMEMORY_HEADER_TIMEOUT)"
             body = json.dumps(Problem.at(408, "Request timeout", "", detail, summary=detail).body()).encode()
@@ -95,8 +139,8 @@ def header_timeout_protocol(seconds: float) -> type[HttpToolsProtocol]:
                 f"HTTP/1.1 408 Request Timeout\r\ncontent-type: {MEDIA_TYPE}\r\n"
                 f"content-length: {len(body)}\r\nconnection: close\r\n\r\n"
             ).encode()
-            self.transport.write(head + body)
-            self.transport.close()
+            transport.write(head + body)
+            transport.close()
 
     return HeaderTimeoutProtocol
 

@@ -160,7 +160,8 @@ def test_only_lean_shapes_get_the_lean_handler(
         if endpoint is lean_endpoint:
             invalid = c.get("/items/a?n=0")
             assert invalid.status_code == 422 and invalid.json()["detail"][0]["loc"] == ["query", "n"]
-    assert served_lean(served(app, "/items/{item}")) is lean
+    # an included router is served by FastAPI's handler: only a route's own build is lean
+    assert served_lean(served(app, "/items/{item}")) is (lean and flat)
 
 
 async def keyword_guard(*, request: Request) -> None:
