@@ -34,12 +34,34 @@ def json_bytes(content: Any) -> bytes:
     return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
+#: the scope key under which `service.tables` asks a `Json` answer for its plain content
+TABLE_SCOPE_KEY = "robomemory.table_content"
+
+
 class Json(Response):
     """A JSON answer encoded once, by orjson (numpy arrays too), for routes that build their
     answer as plain data: no response-model validation pass, no second encoder. JSON already
-    encoded (bytes) goes out as it is."""
+    encoded (bytes) goes out as it is. Asked for a table (`service.tables`), it also hands its
+    plain content over, so the table is built without parsing the JSON back."""
 
     media_type = JSON
+
+    def __init__(
+        self,
+        content: Any = None,
+        status_code: int = 200,
+        headers: Mapping[str, str] | None = None,
+        media_type: str | None = None,
+        background: Any = None,
+    ) -> None:
+        self.plain = content
+        super().__init__(content, status_code, headers, media_type, background)
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        wants = scope.get(TABLE_SCOPE_KEY)
+        if wants is not None and not isinstance(self.plain, bytes | bytearray):
+            wants["content"] = self.plain
+        await super().__call__(scope, receive, send)
 
     def render(self, content: Any) -> bytes:
         return content if isinstance(content, bytes) else json_bytes(content)

@@ -18,6 +18,7 @@ from service import compression, encodings
 from service.deps import StoreDep, require_memory
 from service.params import comma_list
 from service.state import KeyedCache, app_state, memory_key
+from service.tables import answers_tables
 
 router = APIRouter(prefix="/analytics", tags=["analytics"])
 
@@ -52,13 +53,17 @@ def matrix_extras(actions: dict[str, list[dict]], ids: list[str], rows: str) -> 
     }
 
 
-@router.get("/errors", summary="Action type (or task) × failure type co-occurrence counts")
+@router.get("/errors", summary="Action type (or task) × failure type co-occurrence counts", responses=answers_tables())
 def errors(store: StoreDep, memory: MemoryParam = None, rows: RowsParam = "type") -> dict[str, Any]:
     data = selected(store, memory, ("actions",))
     return {**analytics.error_matrix(data["actions"], rows).as_dict(), **matrix_extras(data["actions"], data.ids, rows)}
 
 
-@router.get("/errors/cell", summary="The failures behind one cell (or row/column) of the error matrix")
+@router.get(
+    "/errors/cell",
+    summary="The failures behind one cell (or row/column) of the error matrix",
+    responses=answers_tables(),
+)
 def error_cell(
     store: StoreDep,
     memory: MemoryParam = None,
@@ -77,14 +82,18 @@ def error_cell(
     }
 
 
-@router.get("/reasoning", summary="Action type (or task) × reasoning-task type counts")
+@router.get("/reasoning", summary="Action type (or task) × reasoning-task type counts", responses=answers_tables())
 def reasoning(store: StoreDep, memory: MemoryParam = None, rows: RowsParam = "type") -> dict[str, Any]:
     data = selected(store, memory, ("actions", "reasoning"))
     out = analytics.reasoning_matrix(data["actions"], data["reasoning"], data.spans, rows)
     return {**out, **matrix_extras(data["actions"], data.ids, rows)}
 
 
-@router.get("/reasoning/cell", summary="The reasoning tasks behind one cell (or row/column) of the matrix")
+@router.get(
+    "/reasoning/cell",
+    summary="The reasoning tasks behind one cell (or row/column) of the matrix",
+    responses=answers_tables(),
+)
 def reasoning_cell(
     store: StoreDep,
     memory: MemoryParam = None,
@@ -110,7 +119,7 @@ def reasoning_cell(
     }
 
 
-@router.get("/summary", summary="Reasoning tasks vs actions: counts and time")
+@router.get("/summary", summary="Reasoning tasks vs actions: counts and time", responses=answers_tables())
 def summary(store: StoreDep, memory: MemoryParam = None) -> dict[str, Any]:
     data = selected(store, memory, ("actions", "reasoning"))
     return analytics.summary(data["actions"], data["reasoning"], data.spans)

@@ -27,6 +27,7 @@ from service.openapi import documented
 from service.params import Offset, Time, comma_list
 from service.problems import Problem
 from service.state import with_poses
+from service.tables import answers_tables
 from service.uploads import limits, read_memory_upload, spooled_parts
 
 router = APIRouter(tags=["memories"])
@@ -173,7 +174,7 @@ def _unknown_format(fmt: str | None) -> Problem:
     )
 
 
-@router.get("/memories", summary="List memories (paged, filterable)")
+@router.get("/memories", summary="List memories (paged, filterable)", responses=answers_tables())
 def list_memories(
     store: StoreDep,
     agent: str | None = None,

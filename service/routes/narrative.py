@@ -14,6 +14,7 @@ from service.lean import LeanRoute
 from service.offload import reading
 from service.params import WINDOW, Limit, Offset, parse_window
 from service.state import listing
+from service.tables import answers_tables
 
 router = APIRouter(tags=["narrative"], route_class=LeanRoute)
 
@@ -52,12 +53,12 @@ for _what in ("events", "situations", "motions", "activities", "actions", "reaso
         _listing(_what),
         methods=["GET"],
         response_class=encodings.Json,
-        responses=encodings.JSON_OBJECT,
+        responses=answers_tables(encodings.JSON_OBJECT),
         summary=f"The memory's {_what}, filtered and paged",
     )
 
 
-@router.get("/memories/{memory_id}/failures", summary="Failures of the memory's actions")
+@router.get("/memories/{memory_id}/failures", summary="Failures of the memory's actions", responses=answers_tables())
 def list_failures(
     memory_id: str, store: StoreDep, type: str | None = None, offset: Offset = 0, limit: Limit = 100
 ) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from service.openapi import documented
 from service.problems import Problem
 from service.query_schema import QueryBody, StrictModel, as_query, parse_query
 from service.state import memory_key, pose_service, query_context, sparql_pool
+from service.tables import answers_tables
 
 SPARQL_RESULTS = "application/sparql-results+json"
 SPARQL_QUERY = "application/sparql-query"
@@ -81,7 +82,7 @@ def timed_out(kind: str, seconds: float, setting: str) -> Problem:
     summary="Run a JSON query (see memories/QUERY.md)",
     openapi_extra=reads(),
     response_class=encodings.Json,
-    responses=encodings.JSON_OBJECT,
+    responses=answers_tables(encodings.JSON_OBJECT),
 )
 async def post_query(request: Request, body: QueryBody) -> encodings.Json:
     """The answer is plain data encoded once, by orjson (no response-model pass over its rows)."""
@@ -110,7 +111,7 @@ async def post_query(request: Request, body: QueryBody) -> encodings.Json:
         raise timed_out("query", settings.query_timeout, "ROBOMEMORY_QUERY_TIMEOUT") from None
 
 
-@router.get("/query/examples", summary="The example queries of QUERY.md")
+@router.get("/query/examples", summary="The example queries of QUERY.md", responses=answers_tables())
 def get_examples() -> list[dict[str, Any]]:
     return [{k: e[k] for k in ("title", "question", "language", "query")} for e in query_examples.load()]
 

@@ -21,6 +21,7 @@ from parsers.spatial import registry
 from service.deps import StoreDep, require_memory
 from service.params import WINDOW, Limit, Offset, comma_list, parse_window
 from service.problems import Problem
+from service.tables import answers_tables
 
 router = APIRouter(tags=["relations"])
 
@@ -39,7 +40,11 @@ def list_calculi() -> dict[str, Any]:
     return {"items": items, "total": len(items)}
 
 
-@router.get("/memories/{memory_id}/relations", summary="Spatial relation intervals, filtered and paged")
+@router.get(
+    "/memories/{memory_id}/relations",
+    summary="Spatial relation intervals, filtered and paged",
+    responses=answers_tables(),
+)
 def list_relations(
     memory_id: str,
     store: StoreDep,
