@@ -51,7 +51,7 @@ def load(store: Store, name: str | None, where: str = "/query/model") -> dict[st
 
 
 def estimator(doc: dict[str, Any]) -> AffordanceModel:
-    return _estimators.get((doc["name"], doc["trained_at"]), lambda: AffordanceModel.from_state(doc["state"]))
+    return _estimators.get_or_build((doc["name"], doc["trained_at"]), lambda: AffordanceModel.from_state(doc["state"]))
 
 
 def train(

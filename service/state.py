@@ -16,13 +16,13 @@ between the revision check and a cold bucket read raises `Replaced` instead of m
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TypeVar
 
 from fastapi import FastAPI
 
+from core.lru import Lru
 from memories.poses import PoseService
 from memories.query import language, sparql
 from memories.query.narrative import Selection, kept, page_of
@@ -32,44 +32,8 @@ from service.encodings import json_bytes
 V = TypeVar("V")
 
 
-class KeyedCache:
-    """A small thread-safe LRU of per-memory objects, built on first use of a key."""
-
-    def __init__(self, capacity: int):
-        self.capacity = capacity
-        self._items: OrderedDict[Hashable, Any] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(self, key: Hashable, build: Callable[[], V]) -> V:
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        value = build()
-        self.put(key, value)
-        return value
-
-    def put(self, key: Hashable, value: Any) -> None:
-        with self._lock:
-            self._items[key] = value
-            self._items.move_to_end(key)
-            while len(self._items) > self.capacity:
-                self._items.popitem(last=False)
-
-    def peek(self, key: Hashable) -> Any:
-        """The value kept for `key`, or None (nothing is built)."""
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        return None
-
-    def discard(self, key: Hashable) -> None:
-        with self._lock:
-            self._items.pop(key, None)
-
-    def __len__(self) -> int:
-        return len(self._items)
+#: the project's one bounded cache (`core.lru`), under the name the service's callers use
+KeyedCache = Lru
 
 
 _CREATE_LOCK = threading.Lock()
@@ -110,7 +74,7 @@ def with_poses(app: FastAPI, store: Store, memory_id: str, use: Callable[[PoseSe
 def pose_service(app: FastAPI, store: Store, memory_id: str) -> PoseService:
     """The memory's PoseService, kept per stored version; 404 problem for an unknown memory."""
     settings = app.state.settings
-    return _pose_services(app).get(
+    return _pose_services(app).get_or_build(
         memory_key(store, memory_id),
         lambda: PoseService(store, memory_id, max_samples=settings.max_trajectory_samples),
     )
@@ -132,16 +96,13 @@ class Listing:
 
     found: list
     objects: dict
-    pages: dict[tuple[int, int], bytes] = field(default_factory=dict)
+    pages: Lru[tuple[int, int], bytes] = field(default_factory=lambda: Lru(PAGES_KEPT))
 
     def page(self, offset: int, limit: int) -> bytes:
         """The JSON of one page (`narrative.page_of`)."""
-        body = self.pages.get((offset, limit))
-        if body is None:
-            body = json_bytes(page_of(self.found, self.objects, offset, limit))
-            if len(self.pages) < PAGES_KEPT:
-                self.pages[(offset, limit)] = body
-        return body
+        return self.pages.get_or_build(
+            (offset, limit), lambda: json_bytes(page_of(self.found, self.objects, offset, limit))
+        )
 
 
 def listing(
@@ -156,10 +117,10 @@ def listing(
     one revision read, no transaction around it)."""
     cache = app_state(app, "listings", lambda: KeyedCache(LISTINGS_KEPT))
     if not build:
-        return cache.peek((memory_key(store, memory_id), what, sel))
+        return cache.get((memory_key(store, memory_id), what, sel))
     with store.snapshot():
         key = (memory_key(store, memory_id), what, sel)
-        return cache.get(key, lambda: Listing(*kept(store, memory_id, what, sel)))
+        return cache.get_or_build(key, lambda: Listing(*kept(store, memory_id, what, sel)))
 
 
 #: how many memory versions' query contexts an app keeps (header, objects, actions decoded)
@@ -175,7 +136,7 @@ def query_context(
     never holds another version than its key; the caller's store and PoseServices are its own."""
     cache = app_state(app, "query_contexts", lambda: KeyedCache(CONTEXTS_KEPT))
     key = memory_key(store, memory_id)
-    kept = cache.peek(key)
+    kept = cache.get(key)
     if kept is None:
         ctx = language.MemoryContext.load(store, memory_id, poses)
         if ctx.head.get("revision") == key[1]:

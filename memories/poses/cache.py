@@ -1,4 +1,4 @@
-"""A small thread-safe LRU of decoded buckets, so repeated lookups in-process skip the store.
+"""A bounded LRU (`core.lru`) of decoded buckets, so repeated lookups in-process skip the store.
 
 Buckets are immutable once stored (a memory is replaced as a whole, and a replaced memory gets
 a new `PoseService`, whose reads are pinned to its revision), so entries never need
@@ -7,12 +7,11 @@ invalidating; the LRU only bounds memory.
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from core.lru import Lru
 from memories.series import Bucket
 from memories.store.base import VersionGone
 
@@ -33,11 +32,11 @@ def view(b: Bucket) -> View:
 
 
 class BucketCache:
+    """Decoded buckets with their `View`s, at most `capacity` of them (least recently used out)."""
+
     def __init__(self, capacity: int = 1024):
         self.capacity = capacity
-        self._items: OrderedDict[Ref, Bucket] = OrderedDict()
-        self._views: dict[Ref, View] = {}
-        self._lock = threading.Lock()
+        self._items: Lru[Ref, tuple[Bucket, View]] = Lru(capacity)
         self.hits = 0
         self.misses = 0
 
@@ -46,29 +45,28 @@ class BucketCache:
 
     def peek(self, ref: Ref) -> View | None:
         """A cached bucket's `View` or None, without locking or touching recency: the single-lookup
-        hot path (a dict read is atomic under the GIL; recency is refreshed by `get_many` only,
-        so hot buckets may be evicted and re-read, which costs time, never correctness)."""
-        return self._views.get(ref)
+        hot path (`Lru.peek`; recency is refreshed by `get_many` only, so hot buckets may be
+        evicted and re-read, which costs time, never correctness)."""
+        kept = self._items.peek(ref)
+        return None if kept is None else kept[1]
 
     def views(self, refs: Sequence[Ref], fetch: Callable[[list[Ref]], list[Bucket]]) -> list[View]:
         """`View`s of the requested buckets, fetching the missing ones with ONE call of `fetch`."""
         found = self.get_many(refs, fetch)
-        return [self._views.get(r) or view(found[r]) for r in refs]
+        return [self.peek(r) or view(found[r]) for r in refs]
 
     def get_many(self, refs: Sequence[Ref], fetch: Callable[[list[Ref]], list[Bucket]]) -> dict[Ref, Bucket]:
         """All requested buckets; the missing ones come from ONE call of `fetch`."""
         found: dict[Ref, Bucket] = {}
         missing: list[Ref] = []
-        with self._lock:
-            for ref in refs:
-                b = self._items.get(ref)
-                if b is None:
-                    if ref not in found:
-                        missing.append(ref)
-                else:
-                    self._items.move_to_end(ref)
-                    found[ref] = b
-            self.hits += len(found)
+        for ref in refs:
+            kept = self._items.get(ref)
+            if kept is None:
+                if ref not in found:
+                    missing.append(ref)
+            else:
+                found[ref] = kept[0]
+        self.hits += len(found)
         if not missing:
             return found
         missing = list(dict.fromkeys(missing))
@@ -76,14 +74,8 @@ class BucketCache:
         absent = [r for r in missing if r not in fetched]
         if absent:
             raise VersionGone(f"the store has no bucket {absent[0]} (was the memory replaced or deleted?)")
-        with self._lock:
-            self.misses += len(missing)
-            for ref, b in fetched.items():
-                self._items[ref] = b
-                self._items.move_to_end(ref)
-                self._views[ref] = view(b)
-            while len(self._items) > self.capacity:
-                old, _ = self._items.popitem(last=False)
-                self._views.pop(old, None)
+        self.misses += len(missing)
+        for ref, b in fetched.items():
+            self._items.put(ref, (b, view(b)))
         found.update(fetched)
         return found

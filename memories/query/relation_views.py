@@ -10,19 +10,17 @@ costs one lookup and re-uploading the memory invalidates it.
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
+from core.lru import Lru
 from memories.poses import PoseService
 from memories.poses.geometry import geometry_in_frame
 from memories.store.base import MemoryNotFound, Store
 from parsers.spatial import registry
 
 CACHE_SIZE = 32
-_cache: OrderedDict[tuple, list[dict[str, Any]]] = OrderedDict()
-_lock = threading.Lock()
+_cache: Lru[tuple, list[dict[str, Any]]] = Lru(CACHE_SIZE)
 
 
 def needs_computing(keys: Sequence[str], viewpoint: str | None) -> bool:
@@ -48,10 +46,9 @@ def computed_records(store: Store, memory_id: str, viewpoint: str | None, calcul
     if head is None:
         raise MemoryNotFound(memory_id)
     key = (memory_id, head.get("revision"), viewpoint, tuple(calculi))
-    with _lock:
-        if key in _cache:
-            _cache.move_to_end(key)
-            return _cache[key]
+    kept = _cache.get(key)
+    if kept is not None:
+        return kept
     memory = store.load_memory(memory_id)
     tol = tolerances_for(memory)
     tracks = memory.geometry
@@ -66,8 +63,5 @@ def computed_records(store: Store, memory_id: str, viewpoint: str | None, calcul
     records = records_for(memory, tracks, calculi, tol, prefix=f"{memory_id}:rel{suffix}")
     for r in records:
         r["viewpoint"] = viewpoint or meta.get("geometry_frame")
-    with _lock:
-        _cache[key] = records
-        while len(_cache) > CACHE_SIZE:
-            _cache.popitem(last=False)
+    _cache.put(key, records)
     return records

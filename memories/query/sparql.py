@@ -33,7 +33,6 @@ import socket
 import subprocess
 import sys
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -41,6 +40,8 @@ from functools import cache, partial
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
+
+from core.lru import Lru
 
 #: prefixes every query may use without declaring them (a query's own PREFIX wins)
 PREFIXES = {
@@ -243,7 +244,7 @@ def evaluate(ox_store: Any, text: str, prefixes: dict[str, str], max_rows: int =
     return {"head": {"vars": names}, "results": {"bindings": bindings}}
 
 
-def answer(stores: OrderedDict[Hashable, Any], msg: tuple) -> tuple:
+def answer(stores: Lru[Hashable, Any], msg: tuple) -> tuple:
     """The reply to one message; never raises (a worker must outlive any query)."""
     import pyoxigraph as ox
 
@@ -252,13 +253,13 @@ def answer(stores: OrderedDict[Hashable, Any], msg: tuple) -> tuple:
             _, key, data = msg
             st = ox.Store()
             st.bulk_load(data, format=ox.RdfFormat.N_TRIPLES)
-            stores[key] = st
+            stores.put(key, st)
             return ("ok", len(st))
         _, key, text, prefixes, max_rows = msg
-        if key not in stores:
+        loaded = stores.get(key)
+        if loaded is None:
             return ("need",)
-        stores.move_to_end(key)
-        return ("ok", evaluate(stores[key], text, prefixes, max_rows))
+        return ("ok", evaluate(loaded, text, prefixes, max_rows))
     except SparqlError as exc:
         return ("error", type(exc).__name__, exc.detail)
     except (KeyboardInterrupt, SystemExit):
@@ -269,7 +270,7 @@ def answer(stores: OrderedDict[Hashable, Any], msg: tuple) -> tuple:
 
 def serve(conn: Connection, capacity: int = STORES_PER_WORKER) -> None:
     """The worker's loop: ("load", key, data) and ("query", key, text, prefixes) messages."""
-    stores: OrderedDict[Hashable, Any] = OrderedDict()
+    stores: Lru[Hashable, Any] = Lru(capacity)
     conn.send(("ready",))
     while True:
         try:
@@ -277,8 +278,6 @@ def serve(conn: Connection, capacity: int = STORES_PER_WORKER) -> None:
         except EOFError:
             return
         reply = answer(stores, msg)
-        while len(stores) > capacity:
-            stores.popitem(last=False)
         try:
             conn.send(reply)
         except (ValueError, TypeError, OverflowError) as exc:  # a reply that cannot be sent

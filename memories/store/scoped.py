@@ -13,12 +13,13 @@ indexed revision read when the memory has not changed.
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
+import weakref
 from collections.abc import Callable, Collection, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from typing import Any, TypeVar
 
+from core.lru import Lru
 from core.model import Derived, Memory
 from memories import series
 from memories.store.base import Access, MemoryFilter, MemoryNotFound, Readable, SeriesSnapshot, Store, StoreError
@@ -68,31 +69,18 @@ class Grant:
         return "owned by another group"
 
 
-class _AccessCache:
-    """(memory id, revision) -> Access, a small LRU shared by the scoped views of one store."""
-
-    def __init__(self) -> None:
-        self._items: OrderedDict[tuple[str, str], Access] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get(self, key: tuple[str, str]) -> Access | None:
-        with self._lock:
-            return self._items.get(key)
-
-    def put(self, key: tuple[str, str], access: Access) -> None:
-        with self._lock:
-            self._items[key] = access
-            while len(self._items) > ACCESS_CACHE:
-                self._items.popitem(last=False)
-
-
-_CACHES: dict[int, _AccessCache] = {}
+#: (memory id, revision) -> Access, one bounded LRU per store, shared by the scoped views of that
+#: store and gone with it (weakly keyed: no table of every store ever opened)
+_CACHES: weakref.WeakKeyDictionary[Store, Lru[tuple[str, str], Access]] = weakref.WeakKeyDictionary()
 _CACHES_LOCK = threading.Lock()
 
 
-def _cache_for(store: Store) -> _AccessCache:
+def _cache_for(store: Store) -> Lru[tuple[str, str], Access]:
     with _CACHES_LOCK:
-        return _CACHES.setdefault(id(store), _AccessCache())
+        cache = _CACHES.get(store)
+        if cache is None:
+            cache = _CACHES[store] = Lru(ACCESS_CACHE)
+        return cache
 
 
 class ScopedStore(Store):

@@ -149,7 +149,9 @@ def timeline(memory_id: str, store: StoreDep, request: Request) -> Response:
 
     cache = app_state(request.app, "timelines", lambda: KeyedCache(TIMELINES_KEPT))
     with store.snapshot():
-        body = cache.get(memory_key(store, memory_id), lambda: encodings.json_bytes(store.consistent(memory_id, read)))
+        body = cache.get_or_build(
+            memory_key(store, memory_id), lambda: encodings.json_bytes(store.consistent(memory_id, read))
+        )
     return compression.gzipped(request, body, encodings.JSON)
 
 
