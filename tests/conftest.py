@@ -17,6 +17,7 @@ import pytest
 
 from memories.store import open_store
 from memories.store.base import Store
+from tests.ci_shared import pytest_runtest_makereport, pytest_sessionstart  # noqa: F401 - hooks
 from tests.processes import free_port, stop_process
 
 SECANTUS_READY_SECONDS = 20.0
