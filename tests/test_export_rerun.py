@@ -4,6 +4,7 @@ and compared with poses composed independently with scipy (`tests.factories.repl
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -100,3 +101,17 @@ def test_events_are_entries_and_a_unix_memory_has_timestamps(client, tmp_path):
 def test_unknown_export_format_is_a_422_naming_the_choices(client):
     r = client.get("/memories/replay-1/export?format=mcap")
     assert r.status_code == 422 and "rerun" in r.json()["detail"]
+
+
+def test_without_rerun_the_service_starts_and_the_export_names_the_extra(monkeypatch, tmp_path):
+    """rerun-sdk is an optional extra: hidden, the app still builds and serves, and the Rerun
+    export is a 406 naming the extra (the store unchanged, the other formats answering)."""
+    for name in [m for m in sys.modules if m == "rerun" or m.startswith("rerun.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "rerun", None)  # `import rerun` raises ImportError
+    with TestClient(create_app(Settings(), SQLiteStore(tmp_path / "store"))) as c:
+        assert c.post("/memories", json=memory_doc("no-rerun")).status_code == 201
+        r = c.get("/memories/no-rerun/export?format=rerun")
+        assert r.status_code == 406 and r.headers["content-type"].startswith("application/problem+json")
+        assert "robomemory[rerun]" in r.json()["detail"] and r.json()["errors"][0]["pointer"] == "/query/format"
+        assert c.get("/memories/no-rerun/export?format=json").json()["memory"]["id"] == "no-rerun"

@@ -1,7 +1,7 @@
 """Touching (T), non-touching (N) and absent (A) per ordered pair and frame.
 
 Three sources, strongest last: the AABB gap (a lower bound of the true surface distance), the
-minimal point-cloud distance (open3d KD-tree) for pairs whose boxes are close enough to touch,
+minimal point-cloud distance (scipy's KD-tree) for pairs whose boxes are close enough to touch,
 and contact intervals detected upstream, which override geometry for the pairs they name.
 """
 
@@ -40,13 +40,17 @@ def gap_rows(sep: np.ndarray) -> np.ndarray:
     return gap
 
 
-def _cloud_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Minimal distance between two point sets through open3d's KD-tree."""
-    import open3d as o3d
+def cloud_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Minimal distance between two point sets, (n, 3) and (m, 3): the exact nearest neighbour
+    in `b` of every point of `a` through scipy's KD-tree (built on the larger set, queried with
+    the smaller), the least of those distances. Only a distance is needed here, so no
+    point-cloud library (open3d, some 900 MB with its dependencies) is either."""
+    from scipy.spatial import cKDTree
 
-    pa = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(a))
-    pb = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(b))
-    return float(np.min(np.asarray(pa.compute_point_cloud_distance(pb))))
+    a, b = np.asarray(a, dtype=np.float64).reshape(-1, 3), np.asarray(b, dtype=np.float64).reshape(-1, 3)
+    small, large = (a, b) if len(a) <= len(b) else (b, a)
+    distances, _ = cKDTree(large).query(small, k=1)
+    return float(np.min(distances))
 
 
 def refine_with_clouds(scene: Scene, gap: np.ndarray, tol: Tolerances, pairs: Pairs) -> np.ndarray:
@@ -67,7 +71,7 @@ def refine_with_clouds(scene: Scene, gap: np.ndarray, tol: Tolerances, pairs: Pa
             for f in np.flatnonzero(row <= tol.contact):
                 pi, pj = ci[f], cj[f]
                 if pi is not None and pj is not None and len(pi) and len(pj):
-                    row[f] = _cloud_distance(pi, pj)
+                    row[f] = cloud_distance(pi, pj)
     return gap
 
 

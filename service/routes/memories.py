@@ -251,6 +251,7 @@ def export(
 ) -> Response:
     head = require_memory(store, memory_id)
     if format == "rerun":
+        require_rerun()
         from memories import rerun_export
 
         data = with_poses(request.app, store, memory_id, lambda s: rerun_export.recording(store, memory_id, s, head))
@@ -263,6 +264,18 @@ def export(
     rdf_format, media = RDF_FORMATS[format]
     graph = memory_graph(*store.memory_and_derived(memory_id))
     return Response(graph.serialize(format=rdf_format), media_type=media)
+
+
+def require_rerun() -> None:
+    """The Rerun export needs rerun-sdk, an optional extra: a 406 naming it when it is not installed."""
+    try:
+        import rerun  # noqa: F401 - only whether it imports
+    except ImportError:
+        detail = (
+            "the Rerun export needs the optional extra `rerun` (pip install 'robomemory[rerun]'): "
+            "rerun-sdk is not installed"
+        )
+        raise Problem.at(406, "Export format not installed", "/query/format", detail, summary=detail) from None
 
 
 @router.post("/memories/{memory_id}/derive", summary="Run the parsers again over a stored memory")
