@@ -25,8 +25,9 @@ COPY --from=plotly /plotly/dist service/plotly_bundle/dist
 RUN /opt/venv/bin/pip install --no-cache-dir --no-deps -c constraints.txt .
 
 FROM python:3.11-slim-bookworm
-# libusb: open3d imports it; libgomp: open3d's OpenMP; a Java runtime: the OWL reasoners (HermiT/Pellet).
-RUN apt-get update && apt-get install -y --no-install-recommends libusb-1.0-0 libgomp1 default-jre-headless \
+# libgomp: the OpenMP runtime of the numeric wheels; a Java runtime: the OWL reasoner (HermiT).
+# The image installs the project's dependencies without extras: no Rerun export (its 406 names the extra).
+RUN apt-get update && apt-get install -y --no-install-recommends libgomp1 default-jre-headless \
     && rm -rf /var/lib/apt/lists/* \
     && useradd --system --create-home --uid 10001 robomemory \
     && mkdir /data && chown robomemory /data

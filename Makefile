@@ -4,17 +4,20 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PORT   ?= 8000
 HOST   ?= 127.0.0.1
-APT_PACKAGES := chromium libusb-1.0-0 default-jre-headless wrk
+APT_PACKAGES := chromium default-jre-headless wrk
 STAMP  := $(VENV)/.installed
 PLOTLY_DIR := service/plotly_bundle
 PLOTLY := $(PLOTLY_DIR)/dist/manifest.json
 
-.PHONY: install run test lint bench clean system-deps
+#: the extras `make install` installs (dev: tests and lint; rerun: the Rerun export)
+EXTRAS ?= dev,rerun
+
+.PHONY: install run test lint bench clean system-deps constraints
 
 install: system-deps $(STAMP) $(PLOTLY)
 
-# Debian packages the project needs: Chromium (browser tests), libusb (open3d imports it),
-# a Java runtime (HermiT/Pellet reasoners), wrk (bench/http.py's load generator), and Node.js
+# Debian packages the project needs: Chromium (browser tests),
+# a Java runtime (the HermiT reasoner), wrk (bench/http.py's load generator), and Node.js
 # with npm where there is none (they build the pages' Plotly bundle). Installed only when missing.
 system-deps:
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -28,8 +31,14 @@ system-deps:
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev]'
+	$(BIN)/python -m pip install -q -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
+
+# constraints.txt compiled by uv (a dev dependency) from pyproject.toml's ranges, every extra
+# included, the pins already in it kept where the ranges allow (`UPGRADE=--upgrade` lifts them)
+constraints:
+	$(BIN)/uv pip compile pyproject.toml --all-extras --python-version 3.11 --quiet $(UPGRADE) \
+	  --custom-compile-command "make constraints" -o constraints.txt
 
 # Plotly modules with the trace types the pages draw (see $(PLOTLY_DIR)/build.js), from the pinned npm lock
 $(PLOTLY): $(PLOTLY_DIR)/package.json $(PLOTLY_DIR)/package-lock.json $(PLOTLY_DIR)/traces.json $(PLOTLY_DIR)/build.js
