@@ -12,7 +12,7 @@ from fastapi.routing import APIRoute
 from fastapi_offline import FastAPIOffline
 
 from memories.store.base import Store
-from service import openapi, problems
+from service import docs_offline, openapi, problems
 from service.auth import PUBLIC, authorize, role
 from service.body import BodyGuard
 from service.config import Settings
@@ -97,6 +97,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.add_middleware(Tables)
     app.mount("/ui/static", ui.static_files, name="static")
     public_docs(app)
+    docs_offline.install(app)  # /redoc's bundle without its CDN logo
     openapi.install(app)
     app.add_middleware(BodyGuard, limit=settings.max_body, json_limit=settings.max_json, seconds=settings.body_timeout)
     if settings.cors_origins:  # off unless configured: browsers then refuse cross-origin reads

@@ -29,9 +29,16 @@ def test_api_docs_render_offline(browser, live, path, operation):
         page.wait_for_selector(operation, timeout=30_000)
         text = page.inner_text("body")
         assert "/memories/import" in text or "Import a ROS bag" in text
-        # ReDoc's bundle links its "powered by" logo from its CDN: cosmetic, the page works without it
-        outside = [u for u in watch.outside if not u.startswith("https://cdn.redoc.ly/redoc/logo")]
-        assert outside == [], f"the docs tried to reach the internet: {outside}"
+        # ReDoc's "powered by" logo is inlined (service.docs_offline): nothing leaves the machine
+        assert watch.outside == [], f"the docs tried to reach the internet: {watch.outside}"
         assert watch.problems == []
     finally:
         context.close()
+
+
+def test_the_redoc_bundle_is_served_without_its_cdn_logo(live):
+    import urllib.request
+
+    with urllib.request.urlopen(live.base + "/static-offline-docs/redoc.standalone.js") as r:
+        body = r.read()
+    assert b"cdn.redoc.ly" not in body and b"data:image/svg+xml" in body and len(body) > 100_000
