@@ -170,7 +170,7 @@ def main() -> None:
     results = {}
     with tempfile.TemporaryDirectory() as tmp, Progress(console=console) as progress:
         task = progress.add_task(f"ingest {n:,} samples; import a bag of {bag_messages:,} messages", total=6)
-        # warm-up: the first ingest imports the parsers (open3d, the ontology); time the store, not imports
+        # warm-up: the first ingest imports the parsers (scipy, the ontology); time the store, not imports
         bucketed(*make_arrays(1, hz, 1.0), Path(tmp) / "warm")
         results["bucketed"] = bucketed(doc, arrays, Path(tmp) / "b")
         progress.advance(task)

@@ -192,6 +192,8 @@ def lean_handler(
     """The lean handler of a route's dependant, or None when its shape needs FastAPI's. While
     `overrides()` (the app's `dependency_overrides`) holds anything, requests go to `standard`."""
     check_fastapi(dependant)
+    for dep in dependant.dependencies:
+        check_fastapi(dep)
     guards = [_guard(d) for d in dependant.dependencies]
     endpoint = dependant.call
     lean = (
