@@ -44,3 +44,28 @@ def test_clouds_apart_inside_overlapping_boxes() -> None:
     assert aabb_gap(lo, hi)[0, 0, 1] == 0.0
     assert np.isclose(cloud_distance(a, b), brute_force(a, b)) and np.isclose(cloud_distance(a, b), 0.3)
     assert cloud_distance(a, a[::-1]) == 0.0
+
+
+def test_touching_reads_the_clouds_where_boxes_touch() -> None:
+    """Two L-shaped objects whose boxes overlap: N while their clouds are 30 cm apart, T once one
+    is moved onto the other; a third object far away never needs a cloud query to be N."""
+    from core.model import GeometryTrack
+    from parsers.spatial.timeline import build_scene
+    from parsers.spatial.tolerances import DEFAULT
+    from parsers.spatial.touching import N, T, touching
+
+    line = np.linspace(0, 1, 21)[:, None]
+    shape = np.vstack([np.hstack([line, 0 * line, 0 * line]), np.hstack([0 * line, line, 0 * line])])
+    t = np.array([0.0, 1.0])
+
+    def track(name: str, clouds: list[np.ndarray]) -> GeometryTrack:
+        lo, hi = np.array([c.min(0) for c in clouds]), np.array([c.max(0) for c in clouds])
+        return GeometryTrack(name, t, lo, hi, extra={"points": clouds})
+
+    a = track("a", [shape, shape])
+    b = track("b", [shape + [0.3, 0.3, 0.0], shape + [0.3, 0.0, 0.0]])  # apart, then lying on a's arm
+    c = track("c", [shape + [5.0, 0, 0], shape + [5.0, 0, 0]])
+    scene = build_scene([a, b, c], times=t, tol=DEFAULT)  # rotated to the canonical frame: distances kept
+    codes = touching(scene, DEFAULT)
+    assert codes[:, 0, 1].tolist() == [N, T] and codes[:, 1, 0].tolist() == [N, T]
+    assert codes[:, 0, 2].tolist() == [N, N]
