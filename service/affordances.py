@@ -106,7 +106,7 @@ def load(store: Store, name: str | None, where: str = "/query/model") -> dict[st
 
 
 def estimator(doc: dict[str, Any]) -> Any:
-    return _estimators.get((doc["name"], doc["trained_at"]), lambda: ESTIMATORS[kind(doc)](doc["state"]))
+    return _estimators.get_or_build((doc["name"], doc["trained_at"]), lambda: ESTIMATORS[kind(doc)](doc["state"]))
 
 
 def train(

@@ -13,10 +13,11 @@ from fastapi_offline import FastAPIOffline
 
 from memories import scratch
 from memories.store.base import Store
-from service import openapi, problems
+from service import docs_offline, openapi, problems
 from service.auth import PUBLIC, authorize, role
 from service.body import BodyGuard
 from service.config import Settings
+from service.interrupt import require_async_exc
 from service.request_id import RequestId
 from service.routes import ui
 from service.routing import add_routes, ours_first
@@ -60,6 +61,7 @@ def public_docs(app: FastAPI, docs: tuple[str, ...] = DOCS) -> None:
 def create_app(settings: Settings | None = None, store: Store | None = None) -> FastAPI:
     settings = settings or Settings()
     scratch.sweep()  # what imports killed mid-way (kill -9, OOM) left in the temp directory
+    require_async_exc()  # fail closed: no service whose query time limit cannot stop a query
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -97,6 +99,7 @@ def create_app(settings: Settings | None = None, store: Store | None = None) -> 
     app.add_middleware(Tables)
     app.mount("/ui/static", ui.static_files, name="static")
     public_docs(app)
+    docs_offline.install(app)  # /redoc's bundle without its CDN logo
     openapi.install(app)
     app.add_middleware(BodyGuard, limit=settings.max_body, json_limit=settings.max_json, seconds=settings.body_timeout)
     if settings.cors_origins:  # off unless configured: browsers then refuse cross-origin reads

@@ -29,6 +29,7 @@ from service.openapi import documented
 from service.params import Offset, Time, comma_list
 from service.problems import Problem
 from service.state import with_poses
+from service.tables import answers_tables
 from service.uploads import busy, inflight, limits, read_memory_upload, spooled_parts
 
 router = APIRouter(tags=["memories"])
@@ -199,7 +200,7 @@ def _unknown_format(fmt: str | None) -> Problem:
     )
 
 
-@router.get("/memories", summary="List memories (paged, filterable)")
+@router.get("/memories", summary="List memories (paged, filterable)", responses=answers_tables())
 def list_memories(
     store: StoreDep,
     agent: str | None = None,
@@ -275,6 +276,7 @@ def export(
 ) -> Response:
     head = require_memory(store, memory_id)
     if format == "rerun":
+        require_rerun()
         from memories import rerun_export
 
         data = with_poses(request.app, store, memory_id, lambda s: rerun_export.recording(store, memory_id, s, head))
@@ -287,6 +289,18 @@ def export(
     rdf_format, media = RDF_FORMATS[format]
     graph = memory_graph(*store.memory_and_derived(memory_id))
     return Response(graph.serialize(format=rdf_format), media_type=media)
+
+
+def require_rerun() -> None:
+    """The Rerun export needs rerun-sdk, an optional extra: a 406 naming it when it is not installed."""
+    try:
+        import rerun  # noqa: F401 - only whether it imports
+    except ImportError:
+        detail = (
+            "the Rerun export needs the optional extra `rerun` (pip install 'robomemory[rerun]'): "
+            "rerun-sdk is not installed"
+        )
+        raise Problem.at(406, "Export format not installed", "/query/format", detail, summary=detail) from None
 
 
 @router.post("/memories/{memory_id}/derive", summary="Run the parsers again over a stored memory")
