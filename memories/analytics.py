@@ -362,16 +362,20 @@ def tasks_in_cell(
 
 # ----------------------------------------------------------------------------- summary
 def memory_summary(actions: Sequence[dict], reasoning: Sequence[dict], clip: Interval) -> dict[str, Any]:
-    """Counts and times of one memory (Fig. 4)."""
+    """Counts and times of one memory (Fig. 4). Actions and failures are counted as queries answer
+    them, each task once however many levels record it (`levels.answering`); `n_recorded_actions`
+    keeps the count of every recorded level."""
+    tasks = levels.answering(actions)
     act = merged(s for a in leaves(actions) if (s := span(a, clip)) is not None)
     rsn = merged(s for r in reasoning if (s := span(r, clip)) is not None)
     action_time = sum(b - a for a, b in act)
     reasoning_time = sum(b - a for a, b in rsn)
     return {
-        "n_actions": len(actions),
+        "n_actions": len(tasks),
+        "n_recorded_actions": len(actions),
         "n_leaf_actions": len(leaves(actions)),
         "n_reasoning": len(reasoning),
-        "n_failures": sum(len(a.get("failures") or ()) for a in actions),
+        "n_failures": sum(len(a.get("failures") or ()) for a in tasks),
         "action_time": action_time,
         "reasoning_time": reasoning_time,
         "overlap_time": intersection_length(act, rsn),
@@ -379,7 +383,15 @@ def memory_summary(actions: Sequence[dict], reasoning: Sequence[dict], clip: Int
     }
 
 
-SUMMED = ("n_actions", "n_leaf_actions", "n_reasoning", "n_failures", "action_time", "reasoning_time")
+SUMMED = (
+    "n_actions",
+    "n_recorded_actions",
+    "n_leaf_actions",
+    "n_reasoning",
+    "n_failures",
+    "action_time",
+    "reasoning_time",
+)
 
 
 def summary(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> dict[str, Any]:
@@ -388,7 +400,7 @@ def summary(actions: Items, reasoning: Items, spans: Mapping[str, Interval]) -> 
     totals: dict[str, Any] = {k: sum(p[k] for p in per.values()) for k in SUMMED}
     totals["overlap_time"] = sum(p["overlap_time"] for p in per.values())
     totals["episode_time"] = sum(p["episode_time"] for p in per.values())
-    totals["actions_by_type"] = _by_type(a for items in actions.values() for a in items)
+    totals["actions_by_type"] = _by_type(a for items in actions.values() for a in levels.answering(items))
     totals["reasoning_by_type"] = _by_type(r for items in reasoning.values() for r in items)
     totals["memories"] = [{"memory": mid, **p} for mid, p in per.items()]
     return totals

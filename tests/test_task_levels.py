@@ -264,6 +264,12 @@ def test_failures_and_the_error_matrix_count_each_failure_once(client):
     assert cell.status_code == 200, cell.text
     (row,) = cell.json()["items"]
     assert (row["action"], row["raised_by"]) == ("P_kr", "P_c0")
+    # the summary dashboard counts the same tasks and failures; every recorded level stays counted apart
+    summary = client.get(f"/analytics/summary?memory={mid}").json()
+    answered = len(client.get(f"/memories/{mid}/actions?limit=1000").json()["items"])
+    recorded = len(client.get(f"/memories/{mid}/actions?nested=all&limit=1000").json()["items"])
+    assert (summary["n_actions"], summary["n_failures"], summary["n_recorded_actions"]) == (answered, 1, recorded)
+    assert summary["actions_by_type"]["PuttingDown"] == 2 and recorded > answered
 
 
 # ----------------------------------------------------------------------------- the headline question

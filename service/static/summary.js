@@ -28,7 +28,8 @@
   function figures(s) {
     const table = document.getElementById("figures");
     table.replaceChildren(RM.el("tbody", {},
-      row("Actions (all levels)", RM.fmtNum(s.n_actions)),
+      row("Actions (each task once)", RM.fmtNum(s.n_actions)),
+      row("Recorded action levels", RM.fmtNum(s.n_recorded_actions)),
       row("Leaf actions", RM.fmtNum(s.n_leaf_actions)),
       row("Reasoning tasks", RM.fmtNum(s.n_reasoning)),
       row("Failures", RM.fmtNum(s.n_failures)),
