@@ -25,7 +25,6 @@ import sys
 import tempfile
 import threading
 import time
-import zipfile
 from pathlib import Path
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
@@ -34,22 +33,11 @@ import httpx  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 
+from tests.factories import zeros_npz  # noqa: E402
 from tests.processes import running_service  # noqa: E402
 
 BIN = Path(sys.executable).parent
 MiB = 1 << 20
-
-
-def zeros_npz(n_floats: int) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z, z.open("p/t.npy", "w", force_zip64=True) as f:
-        header = io.BytesIO()
-        np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (n_floats,)})
-        f.write(header.getvalue())
-        chunk = bytes(8 * MiB)
-        for _ in range(n_floats * 8 // len(chunk)):
-            f.write(chunk)
-    return buf.getvalue()
 
 
 def poses_npz(n: int, compressed: bool) -> bytes:

@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import copy
+import io
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
+from fastapi.testclient import TestClient
 from scipy.spatial.transform import Rotation
 
 from core.model import Memory
+from memories.store.sqlite import SQLiteStore
+from service.app import create_app
+from service.config import Settings
 
 
 def pose_entry(frame: str, parent: str, t0: float, t1: float, hz: float = 10.0, seed: int = 0) -> dict[str, Any]:
@@ -218,3 +227,46 @@ def replay_expected(frame: str, t: float) -> tuple[np.ndarray, Rotation]:
     if frame == "crate_1":  # the crate's box centre
         return base_p + base_r.apply((CRATE_MIN + CRATE_MAX) / 2), base_r
     raise KeyError(frame)
+
+
+# ----------------------------------------------------------------------------- a service over a store
+
+
+@pytest.fixture(name="store")
+def sqlite_store(tmp_path: Path) -> Iterator[SQLiteStore]:
+    """`store`: a fresh SQLite store per test (import `sqlite_store` into a test module to use it)."""
+    s = SQLiteStore(tmp_path / "store")
+    yield s
+    s.close()
+
+
+def client(store: SQLiteStore, **settings: object) -> TestClient:
+    """The app over `store`, with `settings` overriding the defaults."""
+    return TestClient(create_app(Settings(**settings), store))
+
+
+def problem(r, status: int, *, errors: bool = False) -> dict:  # noqa: ANN001
+    """The problem+json body of a refusal with `status`; with `errors`, one that names at least one field."""
+    assert r.status_code == status, r.text[:800]
+    assert r.headers["content-type"].startswith("application/problem+json")
+    body = r.json()
+    if errors:
+        assert body["errors"], body
+    return body
+
+
+# ----------------------------------------------------------------------------- archives that inflate
+
+
+def zeros_npz(n_floats: int) -> bytes:
+    """An `.npz` whose one float array of `n_floats` zeros deflates to about a thousandth
+    (`8 * n_floats` should be a multiple of 8 MiB: it is written in whole 8 MiB pieces)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z, z.open("p/t.npy", "w", force_zip64=True) as f:
+        header = io.BytesIO()
+        np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (n_floats,)})
+        f.write(header.getvalue())
+        chunk = bytes(8 << 20)
+        for _ in range(n_floats * 8 // len(chunk)):
+            f.write(chunk)
+    return buf.getvalue()

@@ -14,7 +14,6 @@ import tarfile
 import tempfile
 import threading
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -31,26 +30,9 @@ from service.config import Settings
 from service.inflight import InFlight
 from service.problems import Problem
 from tests import bags
-from tests.factories import memory_doc
+from tests.factories import client, memory_doc, problem, sqlite_store, zeros_npz  # noqa: F401 - the `store` fixture
 
 MiB = 1 << 20
-
-
-@pytest.fixture()
-def store(tmp_path: Path) -> Iterator[SQLiteStore]:
-    s = SQLiteStore(tmp_path / "store")
-    yield s
-    s.close()
-
-
-def client(store: SQLiteStore, **settings: object) -> TestClient:
-    return TestClient(create_app(Settings(**settings), store))
-
-
-def problem(r, status: int) -> dict:  # noqa: ANN001
-    assert r.status_code == status, r.text[:800]
-    assert r.headers["content-type"].startswith("application/problem+json")
-    return r.json()
 
 
 def post_file(c: TestClient, path: Path):  # noqa: ANN201
@@ -366,19 +348,6 @@ def test_npz_arrays_are_read_in_pieces_not_through_a_whole_buffer(monkeypatch: p
     got = npz.read_npz(buf.getvalue(), "t.npz", 2**30)
     assert np.array_equal(got["p/t"], t)
     assert max(reads) <= inflate.PIECE and len(reads) >= 24
-
-
-def zeros_npz(n_floats: int) -> bytes:
-    """An `.npz` whose one float array of `n_floats` zeros deflates to about a thousandth."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z, z.open("p/t.npy", "w", force_zip64=True) as f:
-        header = io.BytesIO()
-        np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (n_floats,)})
-        f.write(header.getvalue())
-        chunk = bytes(8 * MiB)
-        for _ in range(n_floats * 8 // len(chunk)):
-            f.write(chunk)
-    return buf.getvalue()
 
 
 def upload_of(part: bytes) -> dict:

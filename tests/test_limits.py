@@ -7,21 +7,18 @@ import io
 import json
 import time
 import zipfile
-from collections.abc import Iterator
-from pathlib import Path
+from functools import partial
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
 from memories.npz import read_npz
 from memories.store.sqlite import SQLiteStore
 from memories.validation import InvalidMemory, TooLarge
-from service.app import create_app
-from service.config import Settings
 from service.interrupt import Interrupted, run_with_timeout
 from service.limits import bodyless
-from tests.factories import memory_doc
+from tests.factories import client, memory_doc, sqlite_store, zeros_npz  # noqa: F401 - the `store` fixture
+from tests.factories import problem as any_problem
 
 OWL_HEAD = b'<?xml version="1.0"?>\n<!DOCTYPE rdf:RDF [\n'
 OWL_BODY = (
@@ -29,42 +26,13 @@ OWL_BODY = (
     b'xmlns:owl="http://www.w3.org/2002/07/owl#"><owl:Ontology rdf:about="x&e;"/></rdf:RDF>'
 )
 
-
-@pytest.fixture()
-def store(tmp_path: Path) -> Iterator[SQLiteStore]:
-    s = SQLiteStore(tmp_path / "store")
-    yield s
-    s.close()
-
-
-def client(store: SQLiteStore, **settings: object) -> TestClient:
-    return TestClient(create_app(Settings(**settings), store))
-
-
-def problem(r, status: int) -> dict:  # noqa: ANN001
-    assert r.status_code == status, r.text[:500]
-    assert r.headers["content-type"].startswith("application/problem+json")
-    body = r.json()
-    assert body["errors"], body
-    return body
+#: every bound's refusal names the field it refused
+problem = partial(any_problem, errors=True)
 
 
 def npz_bytes(**arrays: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
-    return buf.getvalue()
-
-
-def deflated_zeros_npz(n_floats: int) -> bytes:
-    """An archive of a few hundred KB whose one array decompresses to `8 * n_floats` bytes."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z, z.open("p/t.npy", "w", force_zip64=True) as f:
-        header = io.BytesIO()
-        np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (n_floats,)})
-        f.write(header.getvalue())
-        chunk = bytes(1 << 20)
-        for _ in range(n_floats * 8 // len(chunk)):
-            f.write(chunk)
     return buf.getvalue()
 
 
@@ -101,7 +69,7 @@ def multipart_with(npz: bytes) -> dict:
 
 
 def test_deflated_bomb_is_refused_before_decompressing(store: SQLiteStore) -> None:
-    bomb = deflated_zeros_npz(2**27)  # 1 GiB of zeros in about 1 MB
+    bomb = zeros_npz(2**27)  # 1 GiB of zeros in about 1 MB
     assert len(bomb) < 2 * 1024 * 1024
     with client(store, max_npz_bytes=64 * 1024 * 1024) as c:
         body = problem(c.post("/memories", files=multipart_with(bomb)), 413)
