@@ -49,6 +49,20 @@ def clusters_per_action(clusters: Sequence[Sequence[int]], labels: np.ndarray) -
     return max(owners.values()) if owners else 0
 
 
+def summarise(figures: object, names: Sequence[str], *, least: bool = False) -> dict[str, float]:
+    """Mean and standard deviation of each named list of per-split figures (with `least`, also its
+    minimum); a list nothing was measured for is left out rather than reported as NaN."""
+    out: dict[str, float] = {}
+    for name in names:
+        values = np.asarray(getattr(figures, name), float)
+        if values.size:
+            out[name] = float(values.mean())
+            out[f"{name}_std"] = float(values.std())
+            if least:
+                out[f"{name}_min"] = float(values.min())
+    return out
+
+
 @dataclass
 class Figures:
     """Per-split figures; `summary()` gives means and standard deviations."""
@@ -60,14 +74,8 @@ class Figures:
     epsilon: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for name in ("accuracy", "purity", "clusters_per_class", "max_clusters_per_action", "epsilon"):
-            values = np.asarray(getattr(self, name), float)
-            if values.size:
-                out[name] = float(values.mean())
-                out[f"{name}_std"] = float(values.std())
-                out[f"{name}_min"] = float(values.min())
-        return out
+        names = ("accuracy", "purity", "clusters_per_class", "max_clusters_per_action", "epsilon")
+        return summarise(self, names, least=True)
 
 
 def cross_validate(

@@ -28,7 +28,7 @@ import numpy as np
 from sklearn.model_selection import StratifiedGroupKFold
 
 from parsers.spatial.epsilon import EPSILON_RULES, online_clusters, purity
-from parsers.spatial.evaluation import Split, kfold_splits
+from parsers.spatial.evaluation import Split, kfold_splits, summarise
 
 
 def protocol_splits(
@@ -64,13 +64,7 @@ class ProtocolRuns:
     epsilon: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for name in ("purity", "shuffled", "clusters_per_class", "epsilon"):
-            values = np.asarray(getattr(self, name), float)
-            if values.size:
-                out[name] = float(values.mean())
-                out[f"{name}_std"] = float(values.std())
-        return out
+        return summarise(self, ("purity", "shuffled", "clusters_per_class", "epsilon"))
 
 
 @dataclass
