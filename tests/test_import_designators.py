@@ -48,6 +48,15 @@ def the_put(log: bytes) -> dict[str, Any]:
     return put
 
 
+def import_owl(client: TestClient, log: bytes) -> str:
+    """Upload `log` as a KnowRob OWL file; the new memory's id."""
+    return client.post(
+        "/memories/import?format=knowrob-owl&filename=log.owl",
+        content=log,
+        headers={"Content-Type": "application/octet-stream"},
+    ).json()["id"]
+
+
 def test_a_designator_an_object_names_is_that_object():
     put = the_put(log_with({"D0": {}, "Cup_1": {"type": "Cup", "designator": "D0"}}))
     assert put["object_acted_on"] == "Cup_1"
@@ -101,11 +110,7 @@ def test_a_chain_without_an_object_is_left_out_and_says_why(tmp_path):
     }
     assert "no object" in why["reason"]
     with TestClient(create_app(Settings(), SQLiteStore(tmp_path))) as client:
-        mid = client.post(
-            "/memories/import?format=knowrob-owl&filename=log.owl",
-            content=log,
-            headers={"Content-Type": "application/octet-stream"},
-        ).json()["id"]
+        mid = import_owl(client, log)
         rows = client.post("/query", json={"memory": mid, "find": {"actions": {"type": "PuttingDown"}}}).json()["rows"]
         (row,) = rows
         assert row["objects"] == [] and row["unresolved"][0]["reason"] == why["reason"]
@@ -142,11 +147,7 @@ def test_a_chain_with_a_cycle_ends():
 def test_resolved_objects_answer_queries_by_object_and_role(tmp_path):
     log = log_with({"D0": {"successorDesignator": "D1"}, "D1": {}, "Cup_1": {"type": "Cup", "designator": "D1"}})
     with TestClient(create_app(Settings(), SQLiteStore(tmp_path))) as client:
-        mid = client.post(
-            "/memories/import?format=knowrob-owl&filename=log.owl",
-            content=log,
-            headers={"Content-Type": "application/octet-stream"},
-        ).json()["id"]
+        mid = import_owl(client, log)
         for find in ({"object": "Cup_1"}, {"object": "Cup"}, {"role": "ObjectActedOn", "object": "Cup_1"}):
             r = client.post("/query", json={"memory": mid, "find": {"actions": {"type": "PuttingDown", **find}}})
             (row,) = r.json()["rows"]
