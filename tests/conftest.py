@@ -38,6 +38,15 @@ def fresh_database_name(prefix: str = "rmtest") -> str:
     return f"{prefix}_{uuid.uuid4().hex[:12]}"
 
 
+def store_url(request: pytest.FixtureRequest, backend: str, directory: Path) -> str:
+    """Where a test's own store lives: `directory/store` for "sqlite", else a fresh database on
+    the session's SecantusDB server (so a test parametrised over both backends opens either)."""
+    if backend == "sqlite":
+        return str(directory / "store")
+    server: MongoServer = request.getfixturevalue("secantus_server")
+    return server.url(fresh_database_name())
+
+
 def split_mongo_uri(uri: str) -> MongoServer:
     """`mongodb://h:p/db?opts` -> base `mongodb://h:p` and `?opts`, so tests can pick the db."""
     scheme, _, rest = uri.partition("://")

@@ -19,7 +19,7 @@ from memories.validation import loads
 from service import pipeline
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 
 SAMPLE = Path(__file__).resolve().parents[1] / "memories" / "samples" / "pr2_pick_and_place.json"
 PR2 = "pr2_pick_and_place"
@@ -43,11 +43,7 @@ def test_tokens_read_an_unclosed_bracket_run_once() -> None:
 
 @pytest.fixture(scope="module", params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def client(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    if request.param == "sqlite":
-        store: Store = open_store(str(tmp_path_factory.mktemp("glob") / "store"))
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        store = open_store(server.url(fresh_database_name()))
+    store: Store = open_store(store_url(request, request.param, tmp_path_factory.mktemp("glob")))
     pipeline.ingest_document(store, loads(SAMPLE.read_bytes()))
     with TestClient(create_app(Settings(), store)) as c:
         yield c

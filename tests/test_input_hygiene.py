@@ -14,17 +14,13 @@ from memories.store import open_store
 from memories.store.base import Store
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc
 
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
-    if request.param == "sqlite":
-        s = open_store(str(tmp_path / "store"))
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        s = open_store(server.url(fresh_database_name()))
+    s = open_store(store_url(request, request.param, tmp_path))
     yield s
     s.close()
 

@@ -17,16 +17,13 @@ from memories.store import open_store
 from memories.store.base import Access, Store
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc
 
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
-    if request.param == "sqlite":
-        return str(tmp_path / "store")
-    server: MongoServer = request.getfixturevalue("secantus_server")
-    return server.url(fresh_database_name())
+    return store_url(request, request.param, tmp_path)
 
 
 @pytest.fixture()

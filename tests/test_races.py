@@ -18,7 +18,7 @@ from memories.store.base import ConcurrentWrite, MemoryNotFound, Store
 from service.app import create_app
 from service.config import Settings
 from tests.browser import serving
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc
 from tests.store_suite import make_derived, make_memory
 
@@ -27,10 +27,7 @@ RUNS = 6
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
-    if request.param == "sqlite":
-        return str(tmp_path / "store")
-    server: MongoServer = request.getfixturevalue("secantus_server")
-    return server.url(fresh_database_name())
+    return store_url(request, request.param, tmp_path)
 
 
 @pytest.fixture()

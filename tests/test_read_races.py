@@ -32,7 +32,7 @@ from service import pipeline
 from service.app import create_app
 from service.auth import api_routes
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc, pose_entry
 from tests.test_api_esec import demo_doc
 
@@ -109,13 +109,6 @@ class DeleteAfter:
             return out
 
         return call
-
-
-def store_url(request: pytest.FixtureRequest, backend: str, tmp_path: Path) -> str:
-    if backend == "sqlite":
-        return str(tmp_path / "store")
-    server: MongoServer = request.getfixturevalue("secantus_server")
-    return server.url(fresh_database_name())
 
 
 @dataclass(frozen=True)

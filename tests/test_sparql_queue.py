@@ -21,7 +21,7 @@ from memories.store.base import Store
 from service.app import create_app
 from service.config import Settings
 from service.state import close_sparql
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc
 from tests.test_accept_security import serving
 
@@ -32,11 +32,7 @@ WORKERS, QUEUE = 1, 1
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Store]:
-    if request.param == "sqlite":
-        s = open_store(str(tmp_path / "store"))
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        s = open_store(server.url(fresh_database_name()))
+    s = open_store(store_url(request, request.param, tmp_path))
     yield s
     s.close()
 

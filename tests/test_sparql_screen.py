@@ -21,7 +21,7 @@ from service import pipeline
 from service.app import create_app
 from service.config import Settings
 from service.state import close_sparql
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 from tests.factories import memory_doc
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,11 +56,7 @@ def canary() -> Iterator[str]:
 
 @pytest.fixture(scope="module", params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def store(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Store]:
-    if request.param == "sqlite":
-        s = open_store(str(tmp_path_factory.mktemp("screen") / "store"))
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        s = open_store(server.url(fresh_database_name()))
+    s = open_store(store_url(request, request.param, tmp_path_factory.mktemp("screen")))
     pipeline.ingest_document(s, memory_doc("m1"))
     yield s
     s.close()

@@ -20,7 +20,7 @@ from memories.validation import loads
 from service import pipeline
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
+from tests.conftest import store_url
 
 SAMPLE = Path(__file__).resolve().parents[1] / "memories" / "samples" / "pr2_pick_and_place.json"
 PR2 = "pr2_pick_and_place"
@@ -29,11 +29,7 @@ METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
 
 @pytest.fixture(scope="module", params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def store(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Store]:
-    if request.param == "sqlite":
-        s: Store = open_store(str(tmp_path_factory.mktemp("spec") / "store"))
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        s = open_store(server.url(fresh_database_name()))
+    s: Store = open_store(store_url(request, request.param, tmp_path_factory.mktemp("spec")))
     pipeline.ingest_document(s, loads(SAMPLE.read_bytes()))
     yield s
     s.close()
