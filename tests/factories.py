@@ -1,9 +1,12 @@
-"""Small valid v1 documents for tests, built in code so each test can break one field."""
+"""Small valid v1 documents for tests, built in code so each test can break one field; and the
+few helpers many test modules share to send them (a SQLite `store` fixture, `client`, `problem`,
+multipart uploads, an inflating `.npz`)."""
 
 from __future__ import annotations
 
 import copy
 import io
+import json
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -270,3 +273,24 @@ def zeros_npz(n_floats: int) -> bytes:
         for _ in range(n_floats * 8 // len(chunk)):
             f.write(chunk)
     return buf.getvalue()
+
+
+# ----------------------------------------------------------------------------- multipart uploads
+
+
+def npz_upload(doc: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The multipart `files` of `POST /memories`: `doc` as JSON and `arrays` as one `np.savez` part."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return {
+        "memory": ("memory.json", json.dumps(doc), "application/json"),
+        "arrays": ("poses.npz", buf.getvalue(), "application/octet-stream"),
+    }
+
+
+def upload_of(part: bytes) -> dict[str, Any]:
+    """The multipart `files` of `POST /memories`: a memory whose one pose track (`p`) is in `part`."""
+    doc = memory_doc("arrays")
+    doc["poses"] = [{"frame": "base", "parent": "map", "npz": "p"}]
+    doc["geometry"] = []
+    return {"memory": ("memory.json", json.dumps(doc), "application/json"), "a.npz": ("a.npz", part)}

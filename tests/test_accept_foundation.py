@@ -9,7 +9,6 @@ Upload -> export -> re-upload -> export must be identical after key sort on many
 from __future__ import annotations
 
 import copy
-import io
 import json
 import os
 import signal
@@ -31,7 +30,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import MongoServer, fresh_database_name
-from tests.factories import memory_doc, pose_entry
+from tests.factories import memory_doc, npz_upload, pose_entry
 from tests.processes import free_port, stop_process
 
 BIN = Path(sys.executable).parent
@@ -228,15 +227,6 @@ def test_bad_json_upload_changes_nothing(live: Live, case: str, replace: bool) -
         assert_problem(r, status, where)
         assert dump(live.store) == before
         assert client.get("/memories/kept/export").json() == kept
-
-
-def npz_upload(doc: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    return {
-        "memory": ("memory.json", json.dumps(doc), "application/json"),
-        "arrays": ("poses.npz", buf.getvalue(), "application/octet-stream"),
-    }
 
 
 def npz_doc(memory_id: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.config import Settings
-from tests.factories import memory_doc
+from tests.factories import memory_doc, npz_upload
 
 LIMIT = 2 * 1024 * 1024
 
@@ -198,13 +198,7 @@ def test_multipart_with_npz_arrays(client: TestClient):
         for key in ("t", "position", "orientation"):
             arrays[f"{prefix}/{key}"] = np.asarray(entry.pop(key))
         entry["npz"] = prefix
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    files = {
-        "memory": ("memory.json", json.dumps(doc), "application/json"),
-        "arrays": ("poses.npz", buf.getvalue(), "application/octet-stream"),
-    }
-    r = client.post("/memories", files=files)
+    r = client.post("/memories", files=npz_upload(doc, arrays))
     assert r.status_code == 201, r.text
     exported = client.get("/memories/npz/export").json()
     assert exported["poses"][0]["t"] == memory_doc()["poses"][0]["t"]

@@ -30,7 +30,14 @@ from service.config import Settings
 from service.inflight import InFlight
 from service.problems import Problem
 from tests import bags
-from tests.factories import client, memory_doc, problem, sqlite_store, zeros_npz  # noqa: F401 - the `store` fixture
+from tests.factories import (  # noqa: F401 - sqlite_store is the `store` fixture
+    client,
+    memory_doc,
+    problem,
+    sqlite_store,
+    upload_of,
+    zeros_npz,
+)
 
 MiB = 1 << 20
 
@@ -348,13 +355,6 @@ def test_npz_arrays_are_read_in_pieces_not_through_a_whole_buffer(monkeypatch: p
     got = npz.read_npz(buf.getvalue(), "t.npz", 2**30)
     assert np.array_equal(got["p/t"], t)
     assert max(reads) <= inflate.PIECE and len(reads) >= 24
-
-
-def upload_of(part: bytes) -> dict:
-    doc = memory_doc("arrays")
-    doc["poses"] = [{"frame": "base", "parent": "map", "npz": "p"}]
-    doc["geometry"] = []
-    return {"memory": ("memory.json", json.dumps(doc), "application/json"), "a.npz": ("a.npz", part)}
 
 
 def _rss_kb(field: str) -> int:

@@ -4,8 +4,6 @@ as uploaded, on MongoDB as on SQLite (buckets are cut by bytes as well as by sec
 
 from __future__ import annotations
 
-import io
-import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -16,20 +14,15 @@ from fastapi.testclient import TestClient
 from memories.store import open_store
 from service.app import create_app
 from service.config import Settings
-from tests.conftest import MongoServer, fresh_database_name
-from tests.factories import memory_doc
+from tests.conftest import store_url
+from tests.factories import memory_doc, npz_upload
 
 SAMPLES = 270_000
 
 
 @pytest.fixture(params=["sqlite", pytest.param("mongodb", marks=pytest.mark.mongo)])
 def client(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[TestClient]:
-    if request.param == "sqlite":
-        url = str(tmp_path / "store")
-    else:
-        server: MongoServer = request.getfixturevalue("secantus_server")
-        url = server.url(fresh_database_name())
-    store = open_store(url)
+    store = open_store(store_url(request, request.param, tmp_path))
     try:
         with TestClient(create_app(Settings(), store)) as c:
             yield c
@@ -51,13 +44,7 @@ def dense_upload(memory_id: str) -> tuple[dict, dict[str, np.ndarray]]:
 
 def test_a_dense_recording_stores_and_reads_back_on_both_stores(client: TestClient) -> None:
     doc, arrays = dense_upload("dense")
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    files = {
-        "memory": ("memory.json", json.dumps(doc), "application/json"),
-        "arrays": ("poses.npz", buf.getvalue(), "application/octet-stream"),
-    }
-    r = client.post("/memories", files=files)
+    r = client.post("/memories", files=npz_upload(doc, arrays))
     assert r.status_code == 201, r.text
     head = client.get("/memories/dense").json()
     assert "wrist" in head["frames"]

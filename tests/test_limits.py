@@ -4,7 +4,6 @@ problem that names the setting, leaving the store as it was."""
 from __future__ import annotations
 
 import io
-import json
 import time
 import zipfile
 from functools import partial
@@ -17,7 +16,7 @@ from memories.store.sqlite import SQLiteStore
 from memories.validation import InvalidMemory, TooLarge
 from service.interrupt import Interrupted, run_with_timeout
 from service.limits import bodyless
-from tests.factories import client, memory_doc, sqlite_store, zeros_npz  # noqa: F401 - the `store` fixture
+from tests.factories import client, memory_doc, sqlite_store, upload_of, zeros_npz  # noqa: F401 - the `store` fixture
 from tests.factories import problem as any_problem
 
 OWL_HEAD = b'<?xml version="1.0"?>\n<!DOCTYPE rdf:RDF [\n'
@@ -61,18 +60,11 @@ def test_samples_per_upload_bound(store: SQLiteStore) -> None:
         assert c.get("/memories").json()["total"] == 0
 
 
-def multipart_with(npz: bytes) -> dict:
-    doc = memory_doc("arrays")
-    doc["poses"] = [{"frame": "base", "parent": "map", "npz": "p"}]
-    doc["geometry"] = []
-    return {"memory": ("memory.json", json.dumps(doc), "application/json"), "a.npz": ("a.npz", npz)}
-
-
 def test_deflated_bomb_is_refused_before_decompressing(store: SQLiteStore) -> None:
     bomb = zeros_npz(2**27)  # 1 GiB of zeros in about 1 MB
     assert len(bomb) < 2 * 1024 * 1024
     with client(store, max_npz_bytes=64 * 1024 * 1024) as c:
-        body = problem(c.post("/memories", files=multipart_with(bomb)), 413)
+        body = problem(c.post("/memories", files=upload_of(bomb)), 413)
         assert "ROBOMEMORY_MAX_NPZ_BYTES" in body["detail"]
     with pytest.raises(TooLarge):
         read_npz(bomb, "bomb", 2**20)
@@ -80,7 +72,7 @@ def test_deflated_bomb_is_refused_before_decompressing(store: SQLiteStore) -> No
 
 def test_npy_header_claiming_more_than_it_holds(store: SQLiteStore) -> None:
     with client(store) as c:
-        body = problem(c.post("/memories", files=multipart_with(lying_npy_npz(2**40))), 422)
+        body = problem(c.post("/memories", files=upload_of(lying_npy_npz(2**40))), 422)
         assert "claims 8796093022208 bytes" in body["detail"]
     with pytest.raises(InvalidMemory, match="claims"):
         read_npz(lying_npy_npz(2**40), "liar", 2**62)
