@@ -130,6 +130,17 @@ def type_name(msg: Any) -> str:
     return msg.__msgtype__
 
 
+def write_messages(writer: Any, store: Any, serialize: Any, messages: Iterable[tuple[str, int, Any]]) -> None:
+    """Open `writer` and write each (topic, time in ns, message), one connection per topic."""
+    connections: dict[str, Any] = {}
+    with writer:
+        for topic, record_ns, msg in messages:
+            conn = connections.get(topic)
+            if conn is None:
+                conn = connections[topic] = writer.add_connection(topic, type_name(msg), typestore=store)
+            writer.write(conn, record_ns, serialize(msg, type_name(msg)))
+
+
 def write_bag(path: Path, flavour: str, messages: Iterable[tuple[str, int, Any]], *, compress: bool = False) -> Path:
     """Write `(topic, record_ns, msg)` messages as a bag of `flavour`; returns what to import."""
     if flavour not in FLAVOURS:
@@ -151,13 +162,7 @@ def write_bag(path: Path, flavour: str, messages: Iterable[tuple[str, int, Any]]
         plugin = StoragePlugin.SQLITE3 if flavour == "ros2-db3" else StoragePlugin.MCAP
         writer = Writer(target, version=9, storage_plugin=plugin)
         serialize = store.serialize_cdr
-    connections: dict[str, Any] = {}
-    with writer:
-        for topic, record_ns, msg in messages:
-            conn = connections.get(topic)
-            if conn is None:
-                conn = connections[topic] = writer.add_connection(topic, type_name(msg), typestore=store)
-            writer.write(conn, record_ns, serialize(msg, type_name(msg)))
+    write_messages(writer, store, serialize, messages)
     if flavour == "mcap":
         (single,) = target.glob("*.mcap")
         out = path.with_suffix(".mcap")
@@ -254,13 +259,7 @@ def compressed_ros1_bag(
     writer = Writer(target)
     writer.set_compression(getattr(Writer.CompressionFormat, ROS1_COMPRESSION[codec]))
     writer.chunk_threshold = chunk_bytes
-    connections: dict[str, Any] = {}
-    with writer:
-        for topic, record_ns, msg in messages:
-            conn = connections.get(topic)
-            if conn is None:
-                conn = connections[topic] = writer.add_connection(topic, type_name(msg), typestore=store)
-            writer.write(conn, record_ns, store.serialize_ros1(msg, type_name(msg)))
+    write_messages(writer, store, store.serialize_ros1, messages)
     return target
 
 
