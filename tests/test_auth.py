@@ -5,10 +5,8 @@ wrong role or memory, per-memory visibility by group, revocation at once, and th
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
-import pytest
 from fastapi.testclient import TestClient
 
 from memories import tokens
@@ -16,20 +14,10 @@ from memories.store.sqlite import SQLiteStore
 from service.app import create_app
 from service.auth import PUBLIC, api_routes, role_of
 from service.config import Settings
-from tests.factories import memory_doc
+from tests.factories import client as client_for
+from tests.factories import memory_doc, sqlite_store  # noqa: F401 - the `store` fixture
 
 SAMPLE = Path(__file__).resolve().parents[1] / "memories" / "samples" / "pouring.json"
-
-
-@pytest.fixture()
-def store(tmp_path: Path) -> Iterator[SQLiteStore]:
-    s = SQLiteStore(tmp_path / "store")
-    yield s
-    s.close()
-
-
-def client_for(store: SQLiteStore, **settings: object) -> TestClient:
-    return TestClient(create_app(Settings(**settings), store))
 
 
 def bearer(secret: str) -> dict[str, str]:
