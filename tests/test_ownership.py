@@ -96,6 +96,38 @@ def test_a_memory_stored_with_auth_off_cannot_be_taken_by_a_group(store: Store) 
         assert visibility(c, "open", people.b_reader) == "public"
 
 
+def test_an_import_of_no_group_cannot_be_taken_private_by_a_group(store: Store, tmp_path: Path) -> None:
+    """The import route keeps the same rule as PATCH and `POST /memories?replace=true`."""
+    from tests.bags import Tf, tf_bag
+
+    moves = [(round(0.5 * k * 1e9), [Tf(0.5 * k, "map", "base_link", (0.1 * k, 0, 0), (0, 0, 0, 1))]) for k in range(8)]
+    bag = tf_bag(tmp_path / "open_tf", "ros1", moves)
+    raw = {"Content-Type": "application/octet-stream"}
+    url = f"/memories/import?format=rosbag&filename={bag.name}"
+    with client(store) as c:
+        r = c.post(url, headers=raw, content=bag.read_bytes())
+        assert r.status_code == 201, r.text
+    memory_id = r.json()["id"]
+    assert Access.of(store.header(memory_id)) == Access(None, public=True)
+    people = People(store, limited_to=(memory_id,))
+    with client(store) as c:
+        for who in (people.b_writer, people.a_writer):
+            r = c.post(f"{url}&replace=true&visibility=private", headers={**raw, **who}, content=bag.read_bytes())
+            assert r.status_code == 403 and "only admins" in r.json()["detail"], r.text
+            assert Access.of(store.header(memory_id)) == Access(None, public=True)
+        for who in (people.a_reader, people.b_reader, people.limited):
+            assert visibility(c, memory_id, who) == "public"
+        # re-imported as it is, by any writer: still of no group and public
+        r = c.post(f"{url}&replace=true", headers={**raw, **people.b_writer}, content=bag.read_bytes())
+        assert r.status_code == 201, r.text
+        assert Access.of(store.header(memory_id)) == Access(None, public=True)
+        # an admin may make it private, and it stays in no group
+        r = c.post(f"{url}&replace=true&visibility=private", headers={**raw, **people.admin}, content=bag.read_bytes())
+        assert r.status_code == 201, r.text
+        assert Access.of(store.header(memory_id)) == Access(None, public=False)
+        assert visibility(c, memory_id, people.a_reader) == 403
+
+
 def test_a_visibility_change_keeps_the_memory_in_its_group(store: Store) -> None:
     people = People(store)
     with client(store) as c:
