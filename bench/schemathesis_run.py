@@ -22,6 +22,7 @@ schema-invalid input accepted, ignored auth, server errors; the run fails on any
 from __future__ import annotations
 
 import argparse
+import base64
 import json
 import os
 import subprocess
@@ -67,13 +68,31 @@ def cli(*args: str, store: Path) -> str:
     return out.stdout
 
 
-def failures_by_check(report: Path) -> tuple[Counter, int, list[str]]:
-    """(failures per check, test cases run, one line per distinct failure) from the NDJSON events."""
+def refusal_kind(interaction: dict) -> str:
+    """What a refusal was for: its status, problem title and first pointer (`422 Invalid query
+    /sparql`), from the recorded response (its body base64 in the report)."""
+    response = interaction.get("response") or {}
+    content = response.get("content") or {}
+    try:
+        problem = json.loads(base64.b64decode(content.get("$base64", "")) if isinstance(content, dict) else content)
+    except ValueError:
+        problem = {}
+    if not isinstance(problem, dict):
+        problem = {}
+    errors = problem.get("errors") or [{}]
+    pointer = errors[0].get("pointer", "") if isinstance(errors[0], dict) else ""
+    return f"{response.get('status_code', '?')} {problem.get('title', '?')} {pointer}".strip()
+
+
+def failures_by_check(report: Path) -> tuple[Counter, int, list[str], Counter]:
+    """(failures per check, test cases run, one line per distinct failure, content refusals by
+    kind) from the NDJSON events."""
     kinds: Counter = Counter()
+    refusals: Counter = Counter()
     cases, lines = 0, []
     seen = set()
     if not report.exists():
-        return kinds, cases, ["no report was written"]
+        return kinds, cases, ["no report was written"], refusals
     for raw in report.read_text().splitlines():
         event = json.loads(raw)
         scenario = event.get("ScenarioFinished") or {}
@@ -91,14 +110,20 @@ def failures_by_check(report: Path) -> tuple[Counter, int, list[str]]:
                     continue
                 seen.add(key)
                 kinds[name] += 1
+                interaction = (recorder.get("interactions") or {}).get(case_id) or {}
+                why = refusal_kind(interaction)
+                if name == CONTENT_KIND:
+                    refusals[f"{operation} {why}"] += 1
                 case = ((recorder.get("cases") or {}).get(case_id) or {}).get("value") or {}
                 sent = {k: case.get(k) for k in ("query", "path_parameters", "body") if case.get(k)}
                 message = " ".join(str(failure.get("message") or "").split())[:300]
-                lines.append(f"{operation}: {name}: {message} sent={json.dumps(sent, default=str)[:300]}")
-    return kinds, cases, lines
+                lines.append(f"{operation}: {name}: {why}: {message} sent={json.dumps(sent, default=str)[:300]}")
+    return kinds, cases, lines, refusals
 
 
-def schemathesis_cli(store: Path, token: str, examples: int, budget: float, workers: int) -> tuple[Counter, int, list]:
+def schemathesis_cli(
+    store: Path, token: str, examples: int, budget: float, workers: int
+) -> tuple[Counter, int, list, Counter]:
     env = {**os.environ, "LOG_LEVEL": "warning", "ROBOMEMORY_RATE_LIMIT": "10000000"}
     env["ROBOMEMORY_QUERY_TIMEOUT"] = env["ROBOMEMORY_SPARQL_TIMEOUT"] = "5"
     env.pop("ROBOMEMORY_STORE", None)
@@ -134,10 +159,10 @@ def schemathesis_cli(store: Path, token: str, examples: int, budget: float, work
             "--no-color",
         ]
         out = subprocess.run(st, capture_output=True, text=True, timeout=budget + 300, cwd=reports)  # its cache there
-        kinds, cases, lines = failures_by_check(report)
+        kinds, cases, lines, refusals = failures_by_check(report)
         if out.returncode not in (0, 1):
             lines.append(f"schemathesis exited {out.returncode}: {out.stderr[-2000:]}")
-        return kinds, cases, lines
+        return kinds, cases, lines, refusals
 
 
 def main() -> None:
@@ -152,13 +177,15 @@ def main() -> None:
         store = Path(tmp) / "store"
         cli("samples", store=store)
         token = cli("token", "create", "--role", "admin", store=store).strip().splitlines()[-1]
-        kinds, cases, lines = schemathesis_cli(store, token, examples, budget, 2)
+        kinds, cases, lines, refusals = schemathesis_cli(store, token, examples, budget, 2)
         outcome = Outcome()
         if inproc:  # the suite's run with many examples (the quick run leaves it to the suite)
             with served(Path(tmp) / "inproc") as (app, admin):
                 outcome = run(app, admin, inproc, seed=None)
     for line in [*lines, *outcome.failures]:
         print(line, file=sys.stderr)
+    for kind, n in sorted(refusals.items()):  # what no schema states: SPARQL grammar, windows, file bytes
+        print(f"content refusal: {kind}: {n}", file=sys.stderr)
     spec = sum(kinds[k] for k in SPEC_KINDS)
     content = kinds[CONTENT_KIND]
     per_check = " ".join(f"cli_{k}={n}" for k, n in sorted(kinds.items()))

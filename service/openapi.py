@@ -143,8 +143,39 @@ def complete(spec: dict[str, Any], roles: dict[tuple[str, str], str]) -> dict[st
     return spec
 
 
+# ------------------------------------------------------------------------------ configured bounds
+#: `{"x-settings": {"maximum": "max_rate"}}` in a schema: the bound the server checks against its
+#: settings, declared as configured (`configured`), so a value the server refuses for it is
+#: schema-invalid in the spec it serves
+SETTINGS_KEY = "x-settings"
+
+
+def from_settings(**bounds: str) -> dict[str, Any]:
+    """`json_schema_extra` of a field bounded by settings: keyword -> setting name, e.g.
+    `from_settings(maximum="max_rate")`."""
+    return {SETTINGS_KEY: bounds}
+
+
+def configured(node: Any, settings: Any) -> Any:
+    """A copy of `node` with every `x-settings` marker replaced by its bounds (the tighter of a
+    declared one and the setting's value, a default above a maximum lowered to it, as the routes
+    do); a copy, since generated specs share `openapi_extra`."""
+    if isinstance(node, list):
+        return [configured(v, settings) for v in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: configured(v, settings) for k, v in node.items() if k != SETTINGS_KEY}
+    for keyword, name in (node.get(SETTINGS_KEY) or {}).items():
+        value = getattr(settings, name)
+        out[keyword] = value if keyword not in out else min(out[keyword], value)
+        if keyword == "maximum" and isinstance(out.get("default"), int | float):  # a default the bound allows
+            out["default"] = min(out["default"], value)
+    return out
+
+
 def install(app: FastAPI) -> None:
-    """`app.openapi()` answers the completed spec (built once)."""
+    """`app.openapi()` answers the completed spec (built once), its configured bounds those of
+    `app.state.settings`."""
     from fastapi.openapi.utils import get_openapi
 
     from service.auth import api_routes, role_of
@@ -153,7 +184,7 @@ def install(app: FastAPI) -> None:
         if app.openapi_schema is None:
             spec = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
             roles = {(r.path_format, m.lower()): role_of(r) for r in api_routes(app) for m in r.methods}
-            app.openapi_schema = complete(spec, roles)
+            app.openapi_schema = configured(complete(spec, roles), app.state.settings)
         return app.openapi_schema
 
     app.openapi = build  # type: ignore[method-assign]

@@ -26,6 +26,7 @@ from memories.query import language, relations
 from memories.query.glob import MAX_PATTERN
 from memories.times import TimeFormatError, parse_time
 from service.deps import json_body
+from service.openapi import from_settings
 from service.params import TIME_SCHEMA
 from service.problems import Problem
 
@@ -103,7 +104,7 @@ AtT = Annotated[
     PlainValidator(at_value),
     WithJsonSchema(
         {
-            "oneOf": [
+            "anyOf": [  # not oneOf: "start" is a string too
                 {"enum": ["start", "end"]},
                 TIME_SCHEMA,
                 {"type": "object", "properties": {"offset": {"type": "number"}, "from": {"enum": ["start", "end"]}}},
@@ -232,6 +233,15 @@ class PoseSpec(StrictModel):
     relative_to: str | None = Field(None, description="frame name or object id; default: the frame's root")
     interpolation: Interpolation = "linear"
 
+    # what `_exactly_one` checks, stated in the spec too
+    model_config = ConfigDict(
+        json_schema_extra={
+            "oneOf": [
+                {"required": [name], "properties": {name: {"type": "string"}}} for name in ("frame", "participants")
+            ]
+        }
+    )
+
     @model_validator(mode="after")
     def _exactly_one(self) -> PoseSpec:
         if (self.frame is None) == (self.participants is None):
@@ -242,7 +252,12 @@ class PoseSpec(StrictModel):
 class TrajectorySpec(StrictModel):
     frame: str
     relative_to: str | None = None
-    rate: float | None = Field(None, gt=0, description="resample at this many Hz")
+    rate: float | None = Field(
+        None,
+        gt=0,
+        description="resample at this many Hz (at most ROBOMEMORY_MAX_RATE)",
+        json_schema_extra=from_settings(maximum="max_rate"),
+    )
     interpolation: Interpolation = "linear"
 
 
@@ -255,7 +270,26 @@ class QueryModel(StrictModel):
     aggregate: Literal[tuple(language.AGGREGATES)] | None = None  # type: ignore[valid-type]
     group_by: Literal[tuple(language.GROUP_KEYS)] | None = None  # type: ignore[valid-type]
     offset: int = Field(0, ge=0)
-    limit: int = Field(language.DEFAULT_LIMIT, ge=1, le=100_000)
+    limit: int = Field(
+        language.DEFAULT_LIMIT,
+        ge=1,
+        le=100_000,
+        description="at most ROBOMEMORY_MAX_ROWS",
+        json_schema_extra=from_settings(maximum="max_rows"),
+    )
+
+    # what `_pose_needs_at` and `_group_needs_aggregate` check, stated in the spec too
+    model_config = ConfigDict(
+        json_schema_extra={
+            "allOf": [
+                {"anyOf": [{"not": {"required": [name]}}, {"properties": {name: {"type": "null"}}}, needs]}
+                for name, needs in (
+                    ("pose", {"required": ["at"], "properties": {"at": {"not": {"type": "null"}}}}),
+                    ("group_by", {"required": ["aggregate"], "properties": {"aggregate": {"not": {"type": "null"}}}}),
+                )
+            ]
+        }
+    )
 
     @field_validator("pose")
     @classmethod

@@ -21,6 +21,7 @@ from parsers.spatial.esec import BLOCK_NAMES, to_text
 from parsers.spatial.prediction import predict as predict_columns
 from parsers.spatial.similarity import SIMILARITIES, similarity_matrix
 from parsers.spatial.similarity import similarity as chain_similarity
+from parsers.spatial.vocab import BLOCKS
 from service import model_owners
 from service.auth import reads
 from service.deps import SettingsDep, StoreDep, json_body, require_memory
@@ -40,6 +41,7 @@ from service.esec import (
     stored_chain,
     train,
 )
+from service.openapi import from_settings
 from service.params import ModelVisibility
 from service.problems import Problem
 
@@ -80,7 +82,24 @@ _PAIR_SCHEMA = {
     "additionalProperties": False,
     "properties": {"memory": {"type": "string", "minLength": 1}, "action": {"type": ["string", "null"]}},
 }
-_INLINE_SCHEMA = {"type": "object", "not": {"required": ["memory"]}, "description": "ESEC JSON"}
+#: what `check_esec` and `check_columns` refuse that a schema can state (the rows' and columns'
+#: counts matching across blocks it cannot)
+_INLINE_SCHEMA = {
+    "type": "object",
+    "not": {"required": ["memory"]},
+    "description": "ESEC JSON: role pairs `rows`, column `times` and at least one block, each one row "
+    "per role pair of one symbol per column",
+    "required": ["rows", "times"],
+    "anyOf": [{"required": [name]} for name in BLOCK_NAMES],
+    "properties": {
+        "rows": {"type": "array", "items": {"type": "array", "minItems": 2, "maxItems": 2}},
+        "times": {"type": "array", "items": {"type": "number"}, **from_settings(maxItems="max_esec_columns")},
+        **{
+            name: {"type": "array", "items": {"type": "array", "items": {"enum": list(BLOCKS[name])}}}
+            for name in BLOCK_NAMES
+        },
+    },
+}
 ChainRef = Annotated[
     str | dict[str, Any],
     PlainValidator(chain_ref),
@@ -93,6 +112,10 @@ Block = Literal["touching", "static", "dynamic"]
 Blocks = Annotated[list[Block], Field(min_length=1)]
 ModelName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,100}$")]
 SimilarityName = Annotated[str, WithJsonSchema({"type": "string", "enum": sorted(SIMILARITIES)})]
+
+
+#: `check_count`'s bound on the chains one request names
+COUNTED = from_settings(maxItems="max_query_ids")
 
 
 class _Body(BaseModel):
@@ -144,7 +167,7 @@ class ClusterBody(_Body):
             ]
         },
     )
-    memories: Annotated[list[MemoryRef], Field(min_length=1)]
+    memories: Annotated[list[MemoryRef], Field(min_length=1, json_schema_extra=COUNTED)]
     model: ModelName | None = None
     epsilon: Annotated[float | None, Field(ge=0, le=100)] = None
     similarity: SimilarityName | None = None
@@ -154,7 +177,7 @@ class ClusterBody(_Body):
 
 class ClassifyBody(_Body):
     model: ModelName
-    memories: Annotated[list[MemoryRef], Field(min_length=1)]
+    memories: Annotated[list[MemoryRef], Field(min_length=1, json_schema_extra=COUNTED)]
 
 
 class PredictBody(_Body):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
@@ -14,7 +15,6 @@ from service.deps import StoreDep, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
 from service.params import Limit, Offset, parse_window, window_query
-from service.problems import Problem
 from service.state import listing
 from service.tables import answers_tables
 
@@ -43,8 +43,6 @@ def _listing(what: str):
         offset: Offset = 0,
         limit: Limit = 100,
     ) -> encodings.Json:
-        if nested is not None and what != "actions":
-            raise Problem.at(422, "Invalid parameter", "/query/nested", f"only actions have levels, not {what}")
         sel = Selection(
             type, status, object, parse_window(during, "during"), parse_window(occurs, "occurs"), task, goal, nested
         )
@@ -56,6 +54,10 @@ def _listing(what: str):
         return encodings.Json(got.page(offset, limit))
 
     handler.__name__ = f"list_{what}"
+    if what != "actions":  # only actions have levels: elsewhere `nested` is undeclared, so refused as unknown
+        signature = inspect.signature(handler)
+        kept = [p for name, p in signature.parameters.items() if name != "nested"]
+        handler.__signature__ = signature.replace(parameters=kept)  # type: ignore[attr-defined]
     return handler
 
 

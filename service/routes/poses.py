@@ -24,7 +24,7 @@ from service.auth import reads
 from service.deps import SettingsDep, StoreDep, json_body, require_memory, store_for
 from service.lean import LeanRoute
 from service.offload import reading
-from service.openapi import documented
+from service.openapi import documented, from_settings
 from service.params import Time
 from service.problems import Problem
 from service.query_schema import AtT, Find, StrictModel
@@ -131,7 +131,15 @@ def trajectory(
     relative_to: str | None = None,
     start: Time | None = None,
     end: Time | None = None,
-    rate: Annotated[float | None, Query(gt=0, allow_inf_nan=False, description="resample at this many Hz")] = None,
+    rate: Annotated[
+        float | None,
+        Query(
+            gt=0,
+            allow_inf_nan=False,
+            description="resample at this many Hz (at most ROBOMEMORY_MAX_RATE)",
+            json_schema_extra=from_settings(maximum="max_rate"),
+        ),
+    ] = None,
     interpolation: Interpolation = "linear",
 ) -> dict[str, Any]:
     if start is not None and end is not None and end < start:

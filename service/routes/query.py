@@ -89,7 +89,10 @@ def timed_out(kind: str, seconds: float, setting: str) -> Problem:
 async def post_query(request: Request, body: QueryBody) -> encodings.Json:
     """The answer is plain data encoded once, by orjson (no response-model pass over its rows)."""
     settings = request.app.state.settings
-    query = bounded(as_query(body), settings)
+    query = as_query(body)
+    if "limit" not in body.model_fields_set:  # the default, as the spec declares it: at most the configured rows
+        query["limit"] = min(query["limit"], settings.max_rows)
+    query = bounded(query, settings)
     app, store = request.app, store_for(request)
 
     def poses(memory_id: str) -> PoseService:
