@@ -209,6 +209,8 @@ class RelationFilter(StrictModel):
 
 
 class Find(StrictModel):
+    model_config = ConfigDict(json_schema_extra={"minProperties": 1})  # what `_one` checks
+
     actions: ActionFilter | None = None
     activities: NarrativeFilter | None = None
     events: NarrativeFilter | None = None

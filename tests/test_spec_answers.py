@@ -202,6 +202,7 @@ FIND = {"memory": PR2, "find": {"actions": {}}}
         ({**FIND, "pose": {"frame": "base_link", "participants": "*"}, "at": "start"}, "/pose"),
         ({**FIND, "group_by": "type"}, "/group_by"),  # `group_by` needs `aggregate`
         ({**FIND, "group_by": "type", "aggregate": None}, "/group_by"),
+        ({"find": {}}, "/find"),  # at least one kind of thing to find
     ],
 )
 def test_a_query_the_spec_refuses_the_server_refuses(c: TestClient, query: dict, pointer: str) -> None:
@@ -218,6 +219,7 @@ def test_a_query_the_spec_refuses_the_server_refuses(c: TestClient, query: dict,
         {**FIND, "pose": None, "at": None},
         {**FIND, "group_by": "type", "aggregate": "count"},
         {**FIND, "group_by": None},
+        {"find": {"events": None}},
     ],
 )
 def test_a_query_the_spec_takes_the_server_takes(c: TestClient, query: dict) -> None:
