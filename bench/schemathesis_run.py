@@ -16,7 +16,11 @@ Ends with one line of key=value figures: `cli_failures=` (all kinds), `spec_fail
 the spec must never show: undeclared statuses, content types or headers, 405 without `Allow`,
 schema-invalid input accepted, ignored auth, server errors; the run fails on any),
 `content_refusals=` (schema-valid input refused for its content, see `CONTENT_KIND`), one
-`cli_<check>=` per failing check, then the in-process run's.
+`cli_<check>=` per failing check, then the in-process run's. Before it, on stderr, one
+`content refusal: OPERATION STATUS TITLE POINTER: N` line per kind of refusal.
+
+The service it runs is this checkout's (`PYTHONPATH`), whichever checkout the virtualenv was
+installed from.
 """
 
 from __future__ import annotations
@@ -52,15 +56,21 @@ SPEC_KINDS = (
     "ignored_auth",
     "not_a_server_error",
 )
-#: schema-valid input refused: counted apart (`content_refusals=`), since what remains of it is
-#: content a JSON Schema cannot state (SPARQL grammar, a window's end before its start, the
-#: query language's cross-field rules, an uploaded file's bytes, a configured bound); the
-#: spec's own gaps of this kind (empty parameters) are regression tests
+#: schema-valid input refused: counted apart (`content_refusals=`, printed by kind), since what
+#: remains of it is content a JSON Schema cannot state (SPARQL grammar, a window's end before its
+#: start, an uploaded file's bytes, counts matching across an ESEC's blocks); what a schema can
+#: state (configured bounds, required and exclusive members) the spec declares, and
+#: tests/test_spec_answers.py holds each declaration to the server's refusal
 CONTENT_KIND = "positive_data_acceptance"
 
 
+def this_checkout(env: dict[str, str]) -> dict[str, str]:
+    """`env` whose Python imports the service from this checkout, not the venv's installed one."""
+    return {**env, "PYTHONPATH": os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)}
+
+
 def cli(*args: str, store: Path) -> str:
-    env = {**os.environ, "LOG_LEVEL": "warning"}
+    env = this_checkout({**os.environ, "LOG_LEVEL": "warning"})
     env.pop("ROBOMEMORY_STORE", None)
     command = [str(BIN / "robomemory"), *args, "--store", str(store)]
     out = subprocess.run(command, env=env, capture_output=True, text=True)
@@ -124,7 +134,7 @@ def failures_by_check(report: Path) -> tuple[Counter, int, list[str], Counter]:
 def schemathesis_cli(
     store: Path, token: str, examples: int, budget: float, workers: int
 ) -> tuple[Counter, int, list, Counter]:
-    env = {**os.environ, "LOG_LEVEL": "warning", "ROBOMEMORY_RATE_LIMIT": "10000000"}
+    env = this_checkout({**os.environ, "LOG_LEVEL": "warning", "ROBOMEMORY_RATE_LIMIT": "10000000"})
     env["ROBOMEMORY_QUERY_TIMEOUT"] = env["ROBOMEMORY_SPARQL_TIMEOUT"] = "5"
     env.pop("ROBOMEMORY_STORE", None)
     command = [str(BIN / "robomemory"), "serve", "--store", str(store)]
