@@ -122,13 +122,18 @@ def cram_like(copies: int = 3) -> Any:
     return g
 
 
-def owl_task_counts(g: Any) -> Counter[tuple[str, str]]:
+def owl_task_counts(g: Any, answered_by: dict[str, str]) -> Counter[tuple[str, str]]:
     """(task context, failure type) per failure from the raw graph: the goalContext of the nearest
-    action (the failing one or an ancestor by knowrob:subAction) that has one, else its taskContext."""
+    action (the failing one or an ancestor by knowrob:subAction) that has one, else its taskContext.
+    A failure of a task recorded at several levels counts for the level that answers for the task
+    (`answered_by`: nested level id -> answering level id, as `?nested=all` lists them)."""
     parent = {o: s for s, o in g.subject_objects(KNOWROB.subAction)}
+    by_name = {str(s).rsplit("#", 1)[-1]: s for s in g.subjects(KNOWROB.startTime, None)}
     counts: Counter[tuple[str, str]] = Counter()
     for raiser, failure in g.subject_objects(KNOWROB.eventFailure):
         action = performed_task(g, raiser) or raiser  # a perform construct's failure is its task's
+        name = str(action).rsplit("#", 1)[-1]
+        action = by_name.get(answered_by.get(name, name), action)
         node, context = action, None
         while node is not None and context is None:
             goal = g.value(node, KNOWROB.goalContext)
@@ -224,7 +229,10 @@ def test_error_matrix_column_totals_equal_raw_owl_counts(live: Live, browser: An
 
 def test_error_matrix_rows_by_task_match_raw_owl_goals(live: Live, browser: Any):
     g = live.graphs["cram_like"]
-    expected = owl_task_counts(g)
+    listed = live.get(f"/memories/{live.ids['cram_like']}/actions?nested=all&limit=10000")["items"]
+    answered_by = {a["id"]: a["nested_in"] for a in listed if a.get("nested_in")}
+    assert answered_by, "the log records perceptions at two levels"
+    expected = owl_task_counts(g, answered_by)
     with opened(browser, f"{live.base}/ui/errors?memory={live.ids['cram_like']}") as (page, _):
         by_type = column_totals(page)
         page.locator("[data-rows='task']").click()
