@@ -289,8 +289,11 @@ def test_no_reasoning_tasks_recorded_is_said_clearly(live: Live, browser: Any, n
         assert "No reasoning tasks recorded" in status_text(page)
         assert "reasoning tasks: none recorded" in page.locator("#pie-counts").inner_text()
         assert page.locator("#pie-counts g.slice, #pie-time g.slice").count() == 0  # no one-slice donuts
-        actions = live.get(f"/memories/{memory}")["counts"]["actions"]
-        assert page.locator("#figures").get_attribute("data-n-actions") == str(actions)
+        recorded = live.get(f"/memories/{memory}")["counts"]["actions"]
+        summary = live.get(f"/analytics/summary?memory={memory}")
+        # each task once on the page; every recorded level still counted apart
+        assert summary["n_recorded_actions"] == recorded and summary["n_actions"] < recorded
+        assert page.locator("#figures").get_attribute("data-n-actions") == str(summary["n_actions"])
         shot(page, f"accept-summary-{name}")
 
 
